@@ -1,0 +1,61 @@
+"""Avoidance laws behind one interface, looked up by name.
+
+A law is a frozen dataclass whose fields are its parameters, called as
+
+``law(agent_pos, nominal_vel, perception) -> u_obs``
+
+with ``agent_pos`` and ``nominal_vel`` ``(B, N, 2)``, ``perception`` a
+:class:`reformation.sensing.Perception` (``(B, N, M, ...)``) and the push ``u_obs``
+``(B, N, 2)``, a velocity added to the nominal one. ``nominal_vel`` is the
+pre-avoidance velocity (formation term plus leader drive), so the relative velocity
+``V = v_i - v_o`` does not chatter with the push (NOTES.md).
+
+Register a new law with :func:`register`; every registered law must pass
+:func:`reformation.avoidance.checker.check_law`.
+"""
+
+from __future__ import annotations
+
+from reformation.validation import build, unknown_name_error
+
+__all__ = ["register", "law_names", "law_class", "make_law", "switch_law"]
+
+_REGISTRY: dict[str, type] = {}
+
+
+def register(name: str):
+    def deco(cls):
+        if name in _REGISTRY:
+            raise ValueError(f"avoidance law '{name}' is already registered")
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+    return deco
+
+
+def law_names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def law_class(name: str) -> type:
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise unknown_name_error("avoidance law", name, _REGISTRY) from None
+
+
+def make_law(name: str, params: dict | None = None, *, path: str = "avoidance"):
+    """Build law ``name`` from a parameter table, validating each field."""
+    return build(law_class(name), params or {}, path, context=f" for law '{name}'")
+
+
+def switch_law(table: dict, name: str) -> dict:
+    """The avoidance table for law ``name``, keeping only the parameters it accepts."""
+    import dataclasses
+
+    cls = law_class(name)
+    accepted = {f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls) else set()
+    return {"law": name, **{k: v for k, v in table.items() if k in accepted}}
+
+
+from reformation.avoidance import sign_laws as _sign_laws  # noqa: E402,F401  (registers paper, corrected, none)

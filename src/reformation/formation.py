@@ -1,0 +1,68 @@
+"""Consensus formation law, eq. (2), and the formation error.
+
+Arrays carry a leading batch axis ``B``:
+
+=================  ============  =============================================
+name               shape         meaning
+=================  ============  =============================================
+positions          (B, N, 2)     agent positions p_i
+offsets            (N, 2)        formation slots Delta_i relative to the leader
+arcs               (E, 2) int    arc e = (i, j): a_ij = 1, agent j sends to i
+arc_active         (B, E) bool   real-time adjacency A'(k) restricted to arcs
+=================  ============  =============================================
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["arcs_from_adjacency", "formation_velocity", "formation_error", "scatter_add"]
+
+
+def arcs_from_adjacency(adjacency: np.ndarray) -> np.ndarray:
+    """Arc list ``(E, 2)`` of ``(receiver i, sender j)`` for every ``a_ij = 1``, row-major."""
+    i, j = np.nonzero(np.asarray(adjacency))
+    return np.stack([i, j], axis=1).astype(np.intp)
+
+
+def scatter_add(values: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
+    """Sum ``values`` of shape ``(B, E, D)`` into ``(B, n, D)`` by ``index`` ``(E,)``.
+
+    One ``np.bincount`` over flattened (batch, target, component) indices: no Python
+    loop over arcs, and much faster than ``np.add.at``.
+    """
+    b, e, d = values.shape
+    if e == 0:
+        return np.zeros((b, n, d))
+    flat = (np.arange(b)[:, None, None] * n + index[None, :, None]) * d + np.arange(d)[None, None, :]
+    out = np.bincount(flat.ravel(), weights=values.ravel(), minlength=b * n * d)
+    return out.reshape(b, n, d)
+
+
+def formation_velocity(
+    positions: np.ndarray,
+    offsets: np.ndarray,
+    arcs: np.ndarray,
+    arc_active: np.ndarray,
+    *,
+    gain: float,
+) -> np.ndarray:
+    """Eq. (2) over the real-time adjacency: ``u_i = eps * sum_j a'_ij (p_j - p_i - r_ij)``.
+
+    ``r_ij = Delta_j - Delta_i`` (NOTES.md), so the summand is the disagreement
+    ``(p_j - Delta_j) - (p_i - Delta_i)``. Returns a velocity ``(B, N, 2)``; the
+    explicit Euler step multiplies it by ``dt``.
+    """
+    n = positions.shape[1]
+    if arcs.shape[0] == 0:
+        return np.zeros_like(positions)
+    shifted = positions - offsets[None]          # p_i - Delta_i
+    i, j = arcs[:, 0], arcs[:, 1]
+    term = (shifted[:, j] - shifted[:, i]) * arc_active[..., None]
+    return gain * scatter_add(term, i, n)
+
+
+def formation_error(positions: np.ndarray, offsets: np.ndarray, leader: int) -> np.ndarray:
+    """Per-agent error ``|p_i - p_leader - Delta_i|``, shape ``(B, N)``."""
+    rel = positions - positions[:, leader : leader + 1] - (offsets - offsets[leader])[None]
+    return np.linalg.norm(rel, axis=-1)

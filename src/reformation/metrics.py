@@ -1,0 +1,210 @@
+"""What a run is judged by, accumulated online: memory does not grow with run length.
+
+Definitions (all per episode of the batch):
+
+* ``min_clearance``: smallest agent-obstacle centre distance over the run, m;
+  ``min_agent_separation``: smallest agent-agent distance.
+* ``collisions``: number of (agent, obstacle) contacts, counted at onset, where the
+  distance fell below the obstacle's collision radius; ``agent_collisions`` likewise
+  for pairs of agents closer than ``agents.collision_radius``.
+* ``time_in_protection``: per agent, time with an obstacle within the protection radius.
+* formation error ``e_i = |p_i - p_leader - Delta_i|``: max and RMS over agents.
+* settled: the first time ``max_i e_i <= settle_tolerance`` with every arc of A up; link
+  events before it are the initial transient, counted apart.
+* link events: an arc of A going down (break) or up (recovery); a link (unordered pair)
+  is down while any of its arcs is. ``links_broken``: distinct links of A broken after
+  settling; ``links_recovered``: of those, the ones up at the end.
+* ``max_simultaneous_outage``: most arcs of A down at once after settling.
+* ``extra_links``: distinct arcs ever admitted to A'(k) that are not in A.
+* ``recovery_time``: from the first break after settling to the moment every arc of A was
+  up again for good; ``None`` if nothing broke or it never recovered.
+* ``formation_restored``: final max error <= ``restore_tolerance`` and no arc down at the end.
+* ``restore_time``: the time after which the max error stayed within ``restore_tolerance``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["MetricsAccumulator"]
+
+
+class MetricsAccumulator:
+    """Online metrics for ``B`` episodes; ``update`` once per step, ``finalize`` at the end."""
+
+    def __init__(self, *, batch, n_agents, arcs, adjacency, link_of_arc, n_links, dt,
+                 obstacle_radius, agent_radius, protection_radius, settle_tolerance, restore_tolerance):
+        B, N, E = batch, n_agents, arcs.shape[0]
+        self.arcs, self.adjacency, self.link_of_arc, self.n_links = arcs, adjacency, link_of_arc, n_links
+        self.dt, self.obstacle_radius, self.agent_radius = dt, np.asarray(obstacle_radius, float), agent_radius
+        self.protection_radius, self.settle_tol, self.restore_tol = protection_radius, settle_tolerance, restore_tolerance
+        inf = np.full(B, np.inf)
+        self.min_clearance, self.min_sep = inf.copy(), inf.copy()
+        self.min_clearance_agent = np.full((B, N), np.inf)
+        self.collisions = np.zeros(B, int)
+        self.collision_steps = np.zeros(B, int)
+        self.agent_collisions = np.zeros(B, int)
+        self.in_collision = None
+        self.in_agent_collision = None
+        self.protection_steps = np.zeros((B, N), int)
+        self.avoid_steps = np.zeros((B, N), int)
+        self.effort = np.zeros((B, N))
+        self.path_length = np.zeros((B, N))
+        self.peak_error = np.zeros(B)
+        self.peak_error_after_settle = np.zeros(B)
+        self.settle_time = np.full(B, np.nan)
+        self.prev_up = None
+        self.breaks = np.zeros((B, E), int)
+        self.recoveries = np.zeros((B, E), int)
+        self.transient_breaks = np.zeros((B, E), int)
+        self.transient_recoveries = np.zeros((B, E), int)
+        self.link_breaks = np.zeros((B, n_links), int)
+        self.link_transient_breaks = np.zeros((B, n_links), int)
+        self.prev_link_up = None
+        self.max_outage = np.zeros(B, int)
+        self.max_link_outage = np.zeros(B, int)
+        self.first_break = np.full(B, np.nan)
+        self.all_up_since = np.full(B, np.nan)
+        self.extra = np.zeros_like(adjacency, dtype=bool)[None].repeat(B, 0) if adjacency.size else np.zeros((B, 0, 0), bool)
+        self.within_since = np.full(B, np.nan)
+        self.last_error = None
+        self.steps = 0
+
+    @property
+    def settled(self) -> np.ndarray:
+        return ~np.isnan(self.settle_time)
+
+    def update(self, t, positions, obstacles, up, u_obs, velocity, error):
+        """``positions`` (B,N,2), ``obstacles`` (B,M,2), ``up`` (B,E), ``u_obs``/``velocity``
+        (B,N,2), ``error`` (B,N): the state at time ``t`` and the command applied from it."""
+        B, N = error.shape
+        self.steps += 1
+        # clearance and collisions
+        if obstacles.shape[1]:
+            d = np.linalg.norm(positions[:, :, None] - obstacles[:, None], axis=-1)      # (B,N,M)
+            self.min_clearance_agent = np.minimum(self.min_clearance_agent, d.min(axis=2))
+            self.min_clearance = np.minimum(self.min_clearance, d.min(axis=(1, 2)))
+            hit = d < self.obstacle_radius[None, None]
+            onset = hit if self.in_collision is None else hit & ~self.in_collision
+            self.collisions += onset.sum(axis=(1, 2))
+            self.collision_steps += hit.any(axis=(1, 2))
+            self.in_collision = hit
+            self.protection_steps += (d <= self.protection_radius).any(axis=2)
+        if N > 1:
+            dd = np.linalg.norm(positions[:, :, None] - positions[:, None], axis=-1)
+            iu = np.triu_indices(N, 1)
+            pair = dd[:, iu[0], iu[1]]
+            self.min_sep = np.minimum(self.min_sep, pair.min(axis=1))
+            hit = pair < self.agent_radius
+            onset = hit if self.in_agent_collision is None else hit & ~self.in_agent_collision
+            self.agent_collisions += onset.sum(axis=1)
+            self.in_agent_collision = hit
+        push = np.linalg.norm(u_obs, axis=-1)
+        self.avoid_steps += push > 0
+        self.effort += push * self.dt
+        self.path_length += np.linalg.norm(velocity, axis=-1) * self.dt
+        # formation error
+        emax = error.max(axis=1)
+        self.peak_error = np.maximum(self.peak_error, emax)
+        all_up = up.all(axis=1)
+        settled_before = self.settled
+        newly = ~settled_before & (emax <= self.settle_tol) & all_up
+        self.settle_time = np.where(newly, t, self.settle_time)
+        self.peak_error_after_settle = np.where(settled_before, np.maximum(self.peak_error_after_settle, emax), self.peak_error_after_settle)
+        within = emax <= self.restore_tol
+        self.within_since = np.where(within, np.where(np.isnan(self.within_since), t, self.within_since), np.nan)
+        self.last_error = error
+        # links (events counted against the previous step)
+        link_down = np.zeros((B, self.n_links), bool)
+        if up.shape[1]:
+            down_count = np.zeros((B, self.n_links), int)
+            np.add.at(down_count, (slice(None), self.link_of_arc), (~up).astype(int))
+            link_down = down_count > 0
+        if self.prev_up is not None:
+            broke = self.prev_up & ~up
+            came = ~self.prev_up & up
+            lbroke = ~self.prev_link_down & link_down
+            post = settled_before[:, None]
+            self.breaks += broke & post
+            self.recoveries += came & post
+            self.transient_breaks += broke & ~post
+            self.transient_recoveries += came & ~post
+            self.link_breaks += lbroke & post
+            self.link_transient_breaks += lbroke & ~post
+            first = settled_before & broke.any(axis=1) & np.isnan(self.first_break)
+            self.first_break = np.where(first, t, self.first_break)
+        self.all_up_since = np.where(all_up, np.where(np.isnan(self.all_up_since), t, self.all_up_since), np.nan)
+        outage = (~up).sum(axis=1)
+        self.max_outage = np.where(settled_before, np.maximum(self.max_outage, outage), self.max_outage)
+        self.max_link_outage = np.where(settled_before, np.maximum(self.max_link_outage, link_down.sum(axis=1)), self.max_link_outage)
+        self.prev_up, self.prev_link_down = up, link_down
+        if self.extra.size:
+            admitted = np.zeros_like(self.extra)
+            admitted[:, self.arcs[:, 0], self.arcs[:, 1]] = up
+            self.extra |= admitted & (self.adjacency[None] == 0)
+
+    def finalize(self, t_end, link_pairs) -> list[dict]:
+        """One metrics dict per episode (plain Python types, JSON-ready)."""
+        out = []
+        pairs_txt = [f"{i + 1}-{j + 1}" for i, j in link_pairs]
+        for b in range(len(self.min_clearance)):
+            final_error = float(self.last_error[b].max()) if self.last_error is not None else 0.0
+            arcs_down = int((~self.prev_up[b]).sum()) if self.prev_up is not None else 0
+            links_down = int(self.prev_link_down[b].sum()) if self.prev_up is not None else 0
+            broken = self.link_breaks[b] > 0
+            recovered = broken & ~self.prev_link_down[b]
+            first = self.first_break[b]
+            rec = None
+            if not np.isnan(first) and arcs_down == 0:
+                rec = float(self.all_up_since[b] - first)
+            link_events = {}
+            for k, name in enumerate(pairs_txt):
+                arcs_k = self.link_of_arc == k
+                link_events[name] = {
+                    "breaks": int(self.link_breaks[b, k]),
+                    "arc_breaks": int(self.breaks[b, arcs_k].sum()),
+                    "arc_recoveries": int(self.recoveries[b, arcs_k].sum()),
+                    "transient_breaks": int(self.link_transient_breaks[b, k]),
+                    "down_at_end": bool(self.prev_link_down[b, k]) if self.prev_up is not None else False,
+                }
+            restored = final_error <= self.restore_tol and arcs_down == 0
+            within = self.within_since[b]
+            out.append({
+                "min_clearance": _num(self.min_clearance[b]),
+                "min_clearance_per_agent": [_num(x) for x in self.min_clearance_agent[b]],
+                "min_agent_separation": _num(self.min_sep[b]),
+                "collisions": int(self.collisions[b]),
+                "collision_time": float(self.collision_steps[b] * self.dt),
+                "agent_collisions": int(self.agent_collisions[b]),
+                "time_in_protection": [float(x * self.dt) for x in self.protection_steps[b]],
+                "avoidance_active_steps": [int(x) for x in self.avoid_steps[b]],
+                "intervention_effort": [float(x) for x in self.effort[b]],
+                "path_length": [float(x) for x in self.path_length[b]],
+                "settle_time": _num(self.settle_time[b]),
+                "peak_formation_error": float(self.peak_error[b]),
+                "peak_formation_error_after_settle": float(self.peak_error_after_settle[b]),
+                "final_formation_error": final_error,
+                "links_broken": int(broken.sum()),
+                "link_break_events": int(self.link_breaks[b].sum()),
+                "arc_break_events": int(self.breaks[b].sum()),
+                "links_recovered": int(recovered.sum()),
+                "transient_link_breaks": int(self.link_transient_breaks[b].sum()),
+                "links_down_at_end": links_down,
+                "arcs_down_at_end": arcs_down,
+                "max_simultaneous_outage": int(self.max_outage[b]),
+                "max_simultaneous_link_outage": int(self.max_link_outage[b]),
+                "extra_links": int(self.extra[b].sum()) if self.extra.size else 0,
+                "formation_restored": bool(restored),
+                "recovery_time": rec,
+                "restore_time": None if np.isnan(within) else float(within),
+                "link_events": link_events,
+                "steps": int(self.steps - 1),
+                "dt": float(self.dt),
+                "duration": float(t_end),
+            })
+        return out
+
+
+def _num(x):
+    x = float(x)
+    return None if not np.isfinite(x) else x

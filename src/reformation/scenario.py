@@ -1,0 +1,404 @@
+"""Scenario files -> validated parameters. The only module that parses files.
+
+A scenario is a TOML file with the tables ``[simulation]``, ``[agents]``,
+``[formation]``, ``[leader]``, ``[sensing]``, ``[avoidance]``, ``[topology]``,
+``[metrics]`` and an array of tables ``[[obstacles]]``. Agents are numbered from 1 in
+files (``agents.leader``), as in the paper; the adjacency follows the paper's
+convention, ``a_ij = 1`` when agent j sends to agent i. Every key is checked: an
+unknown key names the nearest valid one, a bad value names the field, the constraint
+and the value. Built-in scenarios ship in ``reformation/scenarios``.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from reformation.avoidance import law_class, make_law, switch_law
+from reformation.validation import (
+    InputError, boolean, build, check, number, one_of, optional, points, suggest, text, vector2,
+)
+
+__all__ = [
+    "Scenario", "SimulationConfig", "AgentsConfig", "FormationConfig", "LeaderConfig",
+    "SensingConfig", "AvoidanceConfig", "TopologyConfig", "ObstacleConfig", "MetricsConfig",
+    "builtin_names", "load_scenario", "parse_scenario", "scenario_to_dict", "dumps",
+    "apply_overrides", "with_overrides", "validate",
+]
+
+_POS = number(gt=0)
+_NONNEG = number(ge=0)
+
+
+def _f(default, rule, doc=""):
+    return field(default=default, metadata={"rule": rule, "doc": doc})
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    dt: float = _f(0.05, _POS, "Euler step, s")
+    duration: float = _f(100.0, _POS, "simulated time, s")
+    seed: int = _f(0, number(ge=0, integer=True), "seed of every random draw")
+    allow_unstable: bool = _f(False, boolean, "run even if gain*dt violates the stability bound")
+    record_every: int = _f(1, number(ge=1, integer=True), "keep every k-th step in the trajectory")
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+
+def _adjacency(field_name, value):
+    from reformation.topology.resilience import validate_adjacency
+
+    if not isinstance(value, (list, tuple, np.ndarray)):
+        raise InputError(f"{field_name} must be a matrix of 0/1 rows; got {value!r}")
+    try:
+        mat = validate_adjacency(np.asarray(value, dtype=float), field=field_name)
+    except InputError:
+        raise
+    except (TypeError, ValueError):
+        raise InputError(f"{field_name} must be a matrix of 0/1 rows; got {value!r}") from None
+    return tuple(tuple(int(x) for x in row) for row in mat)
+
+
+@dataclass(frozen=True)
+class AgentsConfig:
+    positions: tuple = _f((), points(), "initial positions [x, y], m")
+    offsets: tuple = _f((), points(), "formation slots Delta_i relative to the leader, m")
+    leader: int = _f(1, number(ge=1, integer=True), "leader, numbered from 1")
+    collision_radius: float = _f(0.1, _NONNEG, "agent-agent distance counted as a collision, m")
+
+    @property
+    def count(self) -> int:
+        return len(self.positions)
+
+    @property
+    def leader_index(self) -> int:
+        return self.leader - 1
+
+
+@dataclass(frozen=True)
+class FormationConfig:
+    gain: float = _f(1.0, _POS, "epsilon of eq. (2), 1/s")
+    adjacency: tuple = _f((), _adjacency, "a_ij = 1: agent j sends to agent i")
+    feedforward: bool = _f(False, boolean, "broadcast the leader's reference velocity to followers")
+
+    @property
+    def matrix(self) -> np.ndarray:
+        return np.asarray(self.adjacency, dtype=np.int8)
+
+
+@dataclass(frozen=True)
+class LeaderConfig:
+    motion: str = _f("stationary", one_of("stationary", "constant_velocity", "waypoints"))
+    velocity: tuple = _f((0.0, 0.0), vector2, "constant_velocity: m/s")
+    start_time: float = _f(0.0, _NONNEG, "when the reference starts moving, s")
+    goal: tuple | None = _f(None, optional(vector2), "constant_velocity: where it stops (on its ray)")
+    waypoints: tuple | None = _f(None, optional(points()), "waypoints: after the start position")
+    speed: float = _f(0.0, _NONNEG, "waypoints: m/s")
+    tracking_gain: float = _f(1.0, _NONNEG, "k in u = v_ref + k (p_ref - p_leader), 1/s")
+
+
+@dataclass(frozen=True)
+class SensingConfig:
+    detection_radius: float = _f(1.0, _POS, "R, m")
+    sampling_period: float = _f(0.1, _POS, "t_s, a multiple of dt, s")
+    mode: str = _f("estimate", one_of("estimate", "oracle"), "eq. (3) estimate, or true velocity")
+    noise_std: float = _f(0.0, _NONNEG, "Gaussian noise on sampled positions, m")
+
+
+@dataclass(frozen=True)
+class AvoidanceConfig:
+    law: str = "paper"
+    params: dict = field(default_factory=dict)
+
+    def build(self):
+        return make_law(self.law, self.params)
+
+
+@dataclass(frozen=True)
+class TopologyConfig:
+    comm_range: float = _f(3.0, _POS, "R_c of eq. (11), m")
+    hysteresis: float = _f(0.0, _NONNEG, "restore only at or below R_c - h, m")
+    dwell_time: float = _f(0.0, _NONNEG, "a link must stay restorable this long, s")
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    motion: str = _f("static", one_of("static", "linear", "circular", "waypoints"))
+    position: tuple = _f((0.0, 0.0), vector2, "static, linear: position at t = 0 (waypoints: start)")
+    velocity: tuple = _f((0.0, 0.0), vector2, "linear: m/s")
+    center: tuple = _f((0.0, 0.0), vector2, "circular: centre, m")
+    radius: float = _f(0.0, _NONNEG, "circular: radius of the path, m")
+    angular_velocity: float = _f(1.0, number(), "circular: rad/s")
+    phase: float = _f(0.0, number(), "circular: angle at t = 0, rad")
+    waypoints: tuple | None = _f(None, optional(points()), "waypoints: after the start position")
+    speed: float = _f(0.0, _NONNEG, "waypoints: m/s")
+    loop: bool = _f(False, boolean, "waypoints: loop back to the start")
+    start_time: float = _f(0.0, _NONNEG, "linear, waypoints: when it starts moving, s")
+    collision_radius: float = _f(0.2, _NONNEG, "agent-obstacle distance counted as a collision, m")
+
+    def track(self) -> dict:
+        kind = {"static": "static", "linear": "linear", "circular": "circular", "waypoints": "polyline"}[self.motion]
+        return {
+            "kind": kind, "origin": self.position, "velocity": self.velocity, "center": self.center,
+            "radius": self.radius, "omega": self.angular_velocity, "phase": self.phase,
+            "waypoints": (self.position,) + tuple(self.waypoints or ()), "speed": self.speed,
+            "loop": self.loop, "start_time": self.start_time,
+        }
+
+
+@dataclass(frozen=True)
+class MetricsConfig:
+    settle_tolerance: float = _f(0.05, _POS, "formation first settled: max error below this, m")
+    restore_tolerance: float = _f(0.01, _POS, "formation restored: final max error below this, m")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str = "unnamed"
+    description: str = ""
+    simulation: SimulationConfig = field(default_factory=SimulationConfig)
+    agents: AgentsConfig = field(default_factory=AgentsConfig)
+    formation: FormationConfig = field(default_factory=FormationConfig)
+    leader: LeaderConfig = field(default_factory=LeaderConfig)
+    sensing: SensingConfig = field(default_factory=SensingConfig)
+    avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
+    topology: TopologyConfig = field(default_factory=TopologyConfig)
+    obstacles: tuple = ()
+    metrics: MetricsConfig = field(default_factory=MetricsConfig)
+
+    def replace(self, **changes) -> "Scenario":
+        """A copy with top-level fields replaced, validated again."""
+        return validate(dataclasses.replace(self, **changes))
+
+
+_SECTIONS = {
+    "simulation": SimulationConfig, "agents": AgentsConfig, "formation": FormationConfig,
+    "leader": LeaderConfig, "sensing": SensingConfig, "topology": TopologyConfig,
+    "metrics": MetricsConfig,
+}
+_TOP_KEYS = ("name", "description", *_SECTIONS, "avoidance", "obstacles")
+
+
+def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
+    """Validate a scenario mapping (as read from TOML) into a :class:`Scenario`."""
+    if not isinstance(raw, dict):
+        raise InputError(f"{source} must be a table; got {raw!r}")
+    for key in raw:
+        if key not in _TOP_KEYS:
+            raise InputError(f"unknown key '{key}' in {source}{suggest(key, _TOP_KEYS)}")
+    sections = {name: build(cls, raw.get(name), name) for name, cls in _SECTIONS.items()}
+    av = raw.get("avoidance", {})
+    if not isinstance(av, dict):
+        raise InputError(f"avoidance must be a table; got {av!r}")
+    av = dict(av)
+    law_name = av.pop("law", "paper")
+    if not isinstance(law_name, str):
+        raise InputError(f"avoidance.law must be a string; got {law_name!r}")
+    law_class(law_name)                           # unknown name -> suggestion
+    make_law(law_name, av)                        # validates the law's parameters
+    obstacles_raw = raw.get("obstacles", [])
+    if not isinstance(obstacles_raw, list):
+        raise InputError(f"obstacles must be an array of tables ([[obstacles]]); got {obstacles_raw!r}")
+    obstacles = tuple(build(ObstacleConfig, o, f"obstacles[{k}]") for k, o in enumerate(obstacles_raw))
+    name = text("name", raw.get("name", "unnamed"))
+    description = text("description", raw.get("description", ""))
+    scenario = Scenario(name=name, description=description, avoidance=AvoidanceConfig(law_name, av),
+                        obstacles=obstacles, **sections)
+    return validate(scenario)
+
+
+def validate(s: Scenario) -> Scenario:
+    """Field rules again (for objects built in Python) and every cross-field constraint."""
+    for name in _SECTIONS:
+        check(getattr(s, name), name)
+    for k, o in enumerate(s.obstacles):
+        check(o, f"obstacles[{k}]")
+    law = s.avoidance.build()
+    n = s.agents.count
+    if n == 0:
+        raise InputError("agents.positions must list at least one agent; got []")
+    if len(s.agents.offsets) != n:
+        raise InputError(f"agents.offsets must have one [x, y] per agent ({n}); got {len(s.agents.offsets)}")
+    if not 1 <= s.agents.leader <= n:
+        raise InputError(f"agents.leader must be between 1 and {n}; got {s.agents.leader}")
+    A = s.formation.matrix
+    if A.shape != (n, n):
+        raise InputError(f"formation.adjacency must be {n} x {n} (one row per agent); got shape {A.shape}")
+    ratio = s.sensing.sampling_period / s.simulation.dt
+    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+        raise InputError(
+            f"sensing.sampling_period must be a positive multiple of simulation.dt ({s.simulation.dt}); "
+            f"got {s.sensing.sampling_period}")
+    r = getattr(law, "protection_radius", None)
+    if r is not None and r >= s.sensing.detection_radius:
+        raise InputError(
+            f"avoidance.protection_radius must be < sensing.detection_radius ({s.sensing.detection_radius}); got {r}")
+    if s.topology.hysteresis >= s.topology.comm_range:
+        raise InputError(
+            f"topology.hysteresis must be < topology.comm_range ({s.topology.comm_range}); got {s.topology.hysteresis}")
+    if s.simulation.steps < 1:
+        raise InputError(f"simulation.duration must be at least one step dt; got {s.simulation.duration}")
+    _check_leader(s)
+    for k, o in enumerate(s.obstacles):
+        if o.motion == "waypoints" and not o.waypoints:
+            raise InputError(f"obstacles[{k}].waypoints must list at least one point for motion 'waypoints'; got {o.waypoints!r}")
+        if o.motion == "waypoints" and o.speed <= 0:
+            raise InputError(f"obstacles[{k}].speed must be > 0 for motion 'waypoints'; got {o.speed}")
+    _check_stability(s)
+    return s
+
+
+def _check_leader(s: Scenario) -> None:
+    ld = s.leader
+    if ld.motion == "waypoints":
+        if not ld.waypoints:
+            raise InputError(f"leader.waypoints must list at least one point for motion 'waypoints'; got {ld.waypoints!r}")
+        if ld.speed <= 0:
+            raise InputError(f"leader.speed must be > 0 for motion 'waypoints'; got {ld.speed}")
+    if ld.motion == "constant_velocity" and ld.goal is not None:
+        v = np.asarray(ld.velocity)
+        if not np.any(v):
+            raise InputError("leader.velocity must be nonzero when leader.goal is set; got (0.0, 0.0)")
+        start = np.asarray(s.agents.positions[s.agents.leader_index])
+        d = np.asarray(ld.goal) - start
+        cross = abs(d[0] * v[1] - d[1] * v[0]) / np.linalg.norm(v)
+        if cross > 1e-6 * max(1.0, np.linalg.norm(d)) or d @ v < 0:
+            raise InputError(
+                f"leader.goal must lie on the ray from the leader's start {tuple(start.tolist())} along "
+                f"leader.velocity {ld.velocity}; got {ld.goal}")
+    if ld.tracking_gain * s.simulation.dt >= 2 and not s.simulation.allow_unstable:
+        raise InputError(
+            f"leader.tracking_gain * simulation.dt must be < 2 for a stable Euler step; got "
+            f"{ld.tracking_gain} * {s.simulation.dt} (set simulation.allow_unstable = true to run it anyway)")
+
+
+def _check_stability(s: Scenario) -> None:
+    from reformation.topology.resilience import step_bound_spectral
+
+    h = s.formation.gain * s.simulation.dt
+    bound = step_bound_spectral(s.formation.matrix, s.agents.leader_index)
+    if not h < bound and not s.simulation.allow_unstable:
+        raise InputError(
+            f"formation.gain * simulation.dt must be < {bound:.6g} (exact spectral bound of the grounded "
+            f"Laplacian of A) for a stable Euler step; got {s.formation.gain} * {s.simulation.dt} = {h:.6g} "
+            f"(set simulation.allow_unstable = true to run it anyway)")
+
+
+# --- files ---------------------------------------------------------------------------
+
+
+def builtin_names() -> list[str]:
+    folder = resources.files("reformation") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def _read_raw(source: str | Path) -> tuple[dict, str]:
+    path = Path(source)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise InputError(f"scenario file {str(path)!r} does not exist")
+        data = path.read_bytes()
+        label = str(path)
+    else:
+        names = builtin_names()
+        if str(source) not in names:
+            raise InputError(f"unknown scenario '{source}'{suggest(str(source), names)} "
+                             f"(built-in: {', '.join(names)}; or give a .toml path)")
+        data = (resources.files("reformation") / "scenarios" / f"{source}.toml").read_bytes()
+        label = str(source)
+    try:
+        raw = tomllib.loads(data.decode("utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{label} is not valid TOML: {exc}") from None
+    return raw, label
+
+
+def load_scenario(source: str | Path, overrides: dict | None = None, *, law: str | None = None) -> Scenario:
+    """Load a built-in scenario by name, or a TOML file by path, and apply ``overrides``.
+
+    ``overrides`` maps dotted keys to values, e.g. ``{"avoidance.law": "corrected",
+    "obstacles.0.velocity": [-0.2, -0.1]}``. ``law`` switches the avoidance law first,
+    keeping the parameters the new law accepts (``--law`` on the command line).
+    """
+    raw, label = _read_raw(source)
+    if law is not None:
+        raw["avoidance"] = switch_law(raw.get("avoidance", {}), law)
+    if overrides:
+        raw = apply_overrides(raw, overrides)
+    return parse_scenario(raw, source=label)
+
+
+def apply_overrides(raw: dict, overrides: dict) -> dict:
+    """Set dotted keys in a copy of a raw scenario mapping (list items by index)."""
+    raw = copy.deepcopy(raw)
+    for key, value in overrides.items():
+        parts = key.split(".")
+        if not all(parts):
+            raise InputError(f"override key must be dotted names like 'topology.comm_range'; got {key!r}")
+        node = raw
+        for depth, part in enumerate(parts[:-1]):
+            if isinstance(node, list):
+                node = node[_list_index(node, part, parts[: depth + 1])]
+            else:
+                node = node.setdefault(part, {})
+            if not isinstance(node, (dict, list)):
+                raise InputError(f"override key {key!r}: {'.'.join(parts[: depth + 1])} is not a table")
+        last = parts[-1]
+        if isinstance(node, list):
+            node[_list_index(node, last, parts)] = value
+        else:
+            node[last] = value
+    return raw
+
+
+def _list_index(node: list, part: str, parts: list) -> int:
+    if not part.isdigit() or int(part) >= len(node):
+        raise InputError(f"override key {'.'.join(parts)!r} must index an existing item (0 to {len(node) - 1}); got {part!r}")
+    return int(part)
+
+
+def with_overrides(scenario: Scenario, overrides: dict) -> Scenario:
+    """A copy of ``scenario`` with dotted-key overrides, validated again."""
+    return parse_scenario(apply_overrides(scenario_to_dict(scenario), overrides), source=scenario.name)
+
+
+def scenario_to_dict(s: Scenario) -> dict:
+    """The resolved scenario as a plain mapping (``None`` fields left out), TOML-ready."""
+    def table(obj):
+        out = {}
+        for f in dataclasses.fields(obj):
+            v = getattr(obj, f.name)
+            if v is None:
+                continue
+            out[f.name] = _plain(v)
+        return out
+
+    raw = {"name": s.name, "description": s.description}
+    for name in _SECTIONS:
+        raw[name] = table(getattr(s, name))
+    law = s.avoidance.build()
+    params = {f.name: _plain(getattr(law, f.name)) for f in dataclasses.fields(law)} if dataclasses.is_dataclass(law) else {}
+    raw["avoidance"] = {"law": s.avoidance.law, **params}
+    raw["obstacles"] = [table(o) for o in s.obstacles]
+    return raw
+
+
+def _plain(v):
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def dumps(s: Scenario) -> str:
+    import tomli_w
+
+    return tomli_w.dumps(scenario_to_dict(s))

@@ -1,0 +1,101 @@
+"""Obstacle sensing: detection radius, sampling period and the velocity estimate of eq. (3).
+
+Each agent scans every ``t_s`` seconds and sees the obstacles within the detection
+radius ``R``. An obstacle's velocity is the finite difference of two consecutive
+samples taken while it was in range, ``V_o(t2) = (P_o(t2) - P_o(t1)) / t_s`` (eq. 3).
+Until two such samples exist the agent does not avoid that obstacle (NOTES.md).
+Between samples the agent predicts the obstacle's position with the estimated velocity.
+``oracle`` mode gives the true position and velocity of every obstacle in range.
+
+State shapes (``B`` batch, ``N`` agents, ``M`` obstacles):
+
+============  =============  ================================================
+field         shape          meaning
+============  =============  ================================================
+sample_pos    (B, N, M, 2)   last sampled obstacle position (with noise)
+sample_time   float          time of the last sampling instant
+velocity      (B, N, M, 2)   velocity estimate, eq. (3)
+count         (B, N, M) int  consecutive in-range samples, capped at 2
+============  =============  ================================================
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SensingState", "Perception", "init_sensing", "sample", "perceive", "oracle"]
+
+
+@dataclass(frozen=True)
+class SensingState:
+    sample_pos: np.ndarray
+    sample_time: float
+    velocity: np.ndarray
+    count: np.ndarray
+
+
+@dataclass(frozen=True)
+class Perception:
+    """What each agent believes about each obstacle at the current step.
+
+    ``position`` and ``velocity`` are ``(B, N, M, 2)``; ``known`` ``(B, N, M)`` is true where
+    the obstacle is detected and its velocity is available.
+    """
+
+    position: np.ndarray
+    velocity: np.ndarray
+    known: np.ndarray
+
+
+def init_sensing(batch: int, n_agents: int, n_obstacles: int) -> SensingState:
+    shape = (batch, n_agents, n_obstacles)
+    return SensingState(
+        sample_pos=np.zeros(shape + (2,)),
+        sample_time=0.0,
+        velocity=np.zeros(shape + (2,)),
+        count=np.zeros(shape, dtype=np.int8),
+    )
+
+
+def sample(
+    state: SensingState,
+    agent_pos: np.ndarray,
+    obstacle_pos: np.ndarray,
+    t: float,
+    *,
+    detection_radius: float,
+    noise_std: float,
+    rng: np.random.Generator | None,
+) -> SensingState:
+    """One sampling instant: measure the obstacles in range and update eq. (3)."""
+    measured = np.broadcast_to(obstacle_pos[:, None], state.sample_pos.shape)
+    if noise_std > 0:
+        measured = measured + rng.normal(0.0, noise_std, size=measured.shape)
+    in_range = np.linalg.norm(obstacle_pos[:, None] - agent_pos[:, :, None], axis=-1) <= detection_radius
+    dt = t - state.sample_time
+    have_prev = (state.count >= 1) & in_range
+    if dt > 0:
+        fresh = (measured - state.sample_pos) / dt                           # eq. (3)
+        velocity = np.where(have_prev[..., None], fresh, state.velocity)
+    else:
+        velocity = state.velocity
+    count = np.where(in_range, np.minimum(state.count + 1, 2), 0).astype(np.int8)
+    sample_pos = np.where(in_range[..., None], measured, state.sample_pos)
+    return SensingState(sample_pos=sample_pos, sample_time=t, velocity=velocity, count=count)
+
+
+def perceive(state: SensingState, t: float) -> Perception:
+    """Estimated obstacles between samples: last sample advanced by the velocity estimate."""
+    known = state.count >= 2
+    position = state.sample_pos + state.velocity * (t - state.sample_time)
+    return Perception(position=position, velocity=state.velocity, known=known)
+
+
+def oracle(agent_pos: np.ndarray, obstacle_pos: np.ndarray, obstacle_vel: np.ndarray, *, detection_radius: float) -> Perception:
+    """True positions and velocities of the obstacles within the detection radius."""
+    shape = (agent_pos.shape[0], agent_pos.shape[1], obstacle_pos.shape[1], 2)
+    position = np.broadcast_to(obstacle_pos[:, None], shape)
+    known = np.linalg.norm(position - agent_pos[:, :, None], axis=-1) <= detection_radius
+    return Perception(position=position, velocity=np.broadcast_to(obstacle_vel[:, None], shape), known=known)

@@ -1,0 +1,204 @@
+"""The only time loop. ``step`` is a pure function of the state and the model.
+
+Per step ``k`` at ``t = k dt`` (explicit Euler, the paper's gains as continuous-time gains):
+
+1. obstacles move along their exact tracks;
+2. links: ``A'(k) = A o 1[d_ij <= R_c]`` (eq. 11, with optional hysteresis / dwell);
+3. sensing: at each sampling instant (every ``t_s``) eq. (3) updates the estimates;
+4. nominal velocity: eq. (2) over ``A'(k)``, plus the leader's drive
+   ``v_ref + k_track (p_ref - p_leader)``, plus ``v_ref`` for followers with feed-forward;
+5. avoidance push from the law, from the nominal (pre-avoidance) relative velocity;
+6. ``p(k+1) = p(k) + dt (u_nominal + u_obs)`` (eq. 10).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from reformation import sensing as sensing_mod
+from reformation.formation import arcs_from_adjacency, formation_error, formation_velocity
+from reformation.metrics import MetricsAccumulator
+from reformation.scenario import Scenario, validate
+from reformation.topology.links import LinkState, init_links, link_pairs, update_links
+from reformation.trajectories import Tracks, evaluate, make_tracks
+
+__all__ = ["Model", "SimState", "StepInfo", "SimulationResult", "build_model", "initial_state", "step", "simulate"]
+
+
+@dataclass(frozen=True)
+class Model:
+    """Arrays and parameters derived once from a validated scenario."""
+
+    scenario: Scenario
+    arcs: np.ndarray              # (E, 2)
+    offsets: np.ndarray           # (N, 2)
+    leader: int
+    obstacles: Tracks             # M tracks
+    leader_track: Tracks          # 1 track
+    law: object
+    dt: float
+    sample_every: int
+    dwell_steps: int
+    link_pairs: np.ndarray        # (L, 2)
+    link_of_arc: np.ndarray       # (E,)
+
+
+@dataclass(frozen=True)
+class SimState:
+    k: int
+    positions: np.ndarray         # (B, N, 2)
+    links: LinkState
+    sensing: sensing_mod.SensingState
+
+
+@dataclass(frozen=True)
+class StepInfo:
+    t: float
+    obstacle_pos: np.ndarray      # (B, M, 2) true
+    obstacle_vel: np.ndarray      # (B, M, 2) true
+    up: np.ndarray                # (B, E) A'(k) on the arcs of A
+    nominal: np.ndarray           # (B, N, 2)
+    u_obs: np.ndarray             # (B, N, 2)
+    velocity: np.ndarray          # (B, N, 2)
+    perception: sensing_mod.Perception
+
+
+def _leader_track(s: Scenario, batch: int) -> Tracks:
+    start = s.agents.positions[s.agents.leader_index]
+    ld = s.leader
+    if ld.motion == "stationary":
+        spec = {"kind": "static", "origin": start}
+    elif ld.motion == "constant_velocity" and ld.goal is None:
+        spec = {"kind": "linear", "origin": start, "velocity": ld.velocity, "start_time": ld.start_time}
+    elif ld.motion == "constant_velocity":
+        spec = {"kind": "polyline", "waypoints": [start, ld.goal], "speed": float(np.hypot(*ld.velocity)),
+                "start_time": ld.start_time}
+    else:
+        spec = {"kind": "polyline", "waypoints": [start, *ld.waypoints], "speed": ld.speed, "start_time": ld.start_time}
+    return make_tracks([spec], batch)
+
+
+def build_model(scenario: Scenario, batch: int = 1) -> Model:
+    s = validate(scenario)
+    arcs = arcs_from_adjacency(s.formation.matrix)
+    pairs, link_of_arc = link_pairs(arcs)
+    return Model(
+        scenario=s, arcs=arcs, offsets=np.asarray(s.agents.offsets, float), leader=s.agents.leader_index,
+        obstacles=make_tracks([o.track() for o in s.obstacles], batch), leader_track=_leader_track(s, batch),
+        law=s.avoidance.build(), dt=s.simulation.dt,
+        sample_every=int(round(s.sensing.sampling_period / s.simulation.dt)),
+        dwell_steps=int(np.ceil(s.topology.dwell_time / s.simulation.dt - 1e-9)),
+        link_pairs=pairs, link_of_arc=link_of_arc,
+    )
+
+
+def initial_state(model: Model, positions: np.ndarray | None = None) -> SimState:
+    """State at ``t = 0``; ``positions`` ``(B, N, 2)`` defaults to the scenario's, batch of one."""
+    if positions is None:
+        positions = np.asarray(model.scenario.agents.positions, float)[None].repeat(model.obstacles.batch, 0)
+    B, N, _ = positions.shape
+    return SimState(
+        k=0, positions=positions,
+        links=init_links(positions, model.arcs, comm_range=model.scenario.topology.comm_range),
+        sensing=sensing_mod.init_sensing(B, N, model.obstacles.count),
+    )
+
+
+def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimState, StepInfo]:
+    """Advance one Euler step; returns the next state and what was computed at this one."""
+    s = model.scenario
+    t = state.k * model.dt
+    p = state.positions
+    obs_pos, obs_vel = evaluate(model.obstacles, t)
+    links = update_links(state.links, p, model.arcs, comm_range=s.topology.comm_range,
+                         hysteresis=s.topology.hysteresis, dwell_steps=model.dwell_steps)
+    sens = state.sensing
+    if s.sensing.mode == "oracle":
+        perception = sensing_mod.oracle(p, obs_pos, obs_vel, detection_radius=s.sensing.detection_radius)
+    else:
+        if state.k % model.sample_every == 0:
+            sens = sensing_mod.sample(sens, p, obs_pos, t, detection_radius=s.sensing.detection_radius,
+                                      noise_std=s.sensing.noise_std, rng=rng)
+        perception = sensing_mod.perceive(sens, t)
+    nominal = formation_velocity(p, model.offsets, model.arcs, links.up, gain=s.formation.gain)
+    ref_pos, ref_vel = evaluate(model.leader_track, t)                  # (B, 1, 2)
+    drive = ref_vel[:, 0] + s.leader.tracking_gain * (ref_pos[:, 0] - p[:, model.leader])
+    if s.formation.feedforward:
+        nominal = nominal + ref_vel
+        nominal[:, model.leader] += drive - ref_vel[:, 0]
+    else:
+        nominal[:, model.leader] += drive
+    u_obs = model.law(p, nominal, perception)
+    velocity = nominal + u_obs
+    nxt = SimState(k=state.k + 1, positions=p + model.dt * velocity, links=links, sensing=sens)
+    info = StepInfo(t=t, obstacle_pos=obs_pos, obstacle_vel=obs_vel, up=links.up, nominal=nominal,
+                    u_obs=u_obs, velocity=velocity, perception=perception)
+    return nxt, info
+
+
+@dataclass
+class SimulationResult:
+    """Metrics (one dict per episode) and, if recorded, the trajectory arrays."""
+
+    scenario: Scenario
+    episode_metrics: list
+    trajectory: dict = field(default_factory=dict)
+    model: Model | None = None
+
+    @property
+    def metrics(self) -> dict:
+        """Metrics of the first (for a single run, the only) episode."""
+        return self.episode_metrics[0]
+
+
+def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarray | None = None,
+             record: bool = True, progress: bool = False) -> SimulationResult:
+    """Run ``scenario`` for ``simulation.duration`` and return metrics and trajectory.
+
+    ``record=False`` keeps only the online metrics (memory independent of run length).
+    """
+    model = build_model(scenario, batch if initial_positions is None else initial_positions.shape[0])
+    s = model.scenario
+    rng = np.random.default_rng(s.simulation.seed)
+    state = initial_state(model, initial_positions)
+    B, N, _ = state.positions.shape
+    law = model.law
+    acc = MetricsAccumulator(
+        batch=B, n_agents=N, arcs=model.arcs, adjacency=s.formation.matrix, link_of_arc=model.link_of_arc,
+        n_links=len(model.link_pairs), dt=model.dt,
+        obstacle_radius=[o.collision_radius for o in s.obstacles], agent_radius=s.agents.collision_radius,
+        protection_radius=getattr(law, "protection_radius", s.sensing.detection_radius),
+        settle_tolerance=s.metrics.settle_tolerance, restore_tolerance=s.metrics.restore_tolerance,
+    )
+    steps = s.simulation.steps
+    every = s.simulation.record_every
+    rec: dict[str, list] = {k: [] for k in ("t", "positions", "obstacles", "up", "u_obs", "error")}
+    iterator = range(steps + 1)
+    if progress:
+        from tqdm import tqdm
+        iterator = tqdm(iterator, desc=s.name, unit="step", leave=False, mininterval=0.5)
+    for k in iterator:
+        nxt, info = step(state, model, rng)
+        error = formation_error(state.positions, model.offsets, model.leader)
+        acc.update(info.t, state.positions, info.obstacle_pos, info.up, info.u_obs, info.velocity, error)
+        if record and (k % every == 0 or k == steps):
+            rec["t"].append(info.t)
+            rec["positions"].append(state.positions)
+            rec["obstacles"].append(info.obstacle_pos)
+            rec["up"].append(info.up)
+            rec["u_obs"].append(info.u_obs)
+            rec["error"].append(error)
+        if k < steps:
+            state = nxt
+    metrics = acc.finalize(steps * model.dt, model.link_pairs)
+    trajectory = {}
+    if record:
+        trajectory = {k: np.asarray(v) for k, v in rec.items()}
+        trajectory["arcs"] = model.arcs
+        trajectory["offsets"] = model.offsets
+        trajectory["leader"] = np.asarray(model.leader)
+        trajectory["link_pairs"] = model.link_pairs
+        trajectory["link_of_arc"] = model.link_of_arc
+    return SimulationResult(scenario=s, episode_metrics=metrics, trajectory=trajectory, model=model)
