@@ -1,0 +1,166 @@
+"""Command line: thin. Parse, load, run, save.
+
+``reformation run SCENARIO... [--out DIR] [--set KEY=VALUE]... [--law NAME] [--no-figures]``
+``reformation scenarios``
+``reformation topology INPUT [--root K] [--json]``
+
+Bad input exits with status 2 and one line on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tomllib
+from pathlib import Path
+
+from reformation.validation import InputError
+
+__all__ = ["main"]
+
+
+def _parse_set(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise InputError(f"--set must be KEY=VALUE (e.g. topology.comm_range=2.5); got {item!r}")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value          # a bare word: a string
+    return out
+
+
+def _summary(name: str, m: dict) -> str:
+    def f(x, fmt="{:.3f}"):
+        return "-" if x is None else (fmt.format(x) if isinstance(x, float) else str(x))
+
+    rows = [
+        ("law", m["law"]),
+        ("min clearance [m]", f(m["min_clearance"])),
+        ("collisions", f(m["collisions"])),
+        ("links broken / recovered", f"{m['links_broken']} / {m['links_recovered']}"),
+        ("max arcs down at once", f"{m['max_simultaneous_outage']} (tolerated: {m.get('predicted_resilience')})"),
+        ("links down at end", f(m["links_down_at_end"])),
+        ("extra links", f(m["extra_links"])),
+        ("final formation error [m]", f(m["final_formation_error"], "{:.3g}")),
+        ("formation restored", "yes" if m["formation_restored"] else "no"),
+        ("recovery time [s]", f(m["recovery_time"], "{:.2f}")),
+        ("steps (dt)", f"{m['steps']} ({m['dt']:g} s)"),
+    ]
+    width = max(len(k) for k, _ in rows)
+    lines = [f"== {name} =="] + [f"  {k:<{width}}  {v}" for k, v in rows]
+    return "\n".join(lines)
+
+
+def _cmd_run(args) -> int:
+    from reformation.results import save_run
+    from reformation.scenario import load_scenario
+    from reformation.simulate import simulate
+    from reformation.topology.resilience import fixed_root_resilience
+
+    overrides = _parse_set(args.set or [])
+    scenarios = [load_scenario(src, overrides, law=args.law) for src in args.scenario]   # validate all first
+    base = Path(args.out) if args.out else Path("results")
+    for s in scenarios:
+        out = base if (args.out and len(scenarios) == 1) else base / s.name
+        result = simulate(s, progress=sys.stderr.isatty(), record=True)
+        predicted = fixed_root_resilience(s.formation.matrix, s.agents.leader_index)
+        extra = {"predicted_resilience": predicted,
+                 "outage_exceeded_resilience": result.metrics["max_simultaneous_outage"] > predicted}
+        metrics = save_run(result, out, extra_metrics=extra)
+        if not args.no_figures:
+            from reformation.viz import save_figures
+
+            law = result.model.law
+            save_figures(result.trajectory, metrics, out, title=s.name,
+                         protection_radius=getattr(law, "protection_radius", None),
+                         collision_radius=min((o.collision_radius for o in s.obstacles), default=None),
+                         predicted_resilience=predicted)
+        print(_summary(s.name, metrics))
+        print(f"  -> {out}/")
+    return 0
+
+
+def _cmd_scenarios(args) -> int:
+    from reformation.scenario import builtin_names, load_scenario
+
+    names = builtin_names()
+    width = max(len(n) for n in names)
+    for n in names:
+        print(f"{n:<{width}}  {load_scenario(n).description}")
+    return 0
+
+
+def _read_matrix(path: Path):
+    import numpy as np
+
+    if not path.is_file():
+        raise InputError(f"INPUT must be a built-in scenario, a .toml scenario or an adjacency matrix file; got {str(path)!r}")
+    rows = [line.replace(",", " ").split() for line in path.read_text().splitlines()]
+    rows = [r for r in rows if r and not r[0].startswith("#")]
+    try:
+        mat = [[float(x) for x in r] for r in rows]
+    except ValueError as exc:
+        raise InputError(f"adjacency file {str(path)!r} must hold rows of 0/1 numbers; {exc}") from None
+    if len({len(r) for r in mat}) > 1:
+        raise InputError(f"adjacency file {str(path)!r} must have rows of equal length; got lengths {[len(r) for r in mat]}")
+    return np.asarray(mat)
+
+
+def _cmd_topology(args) -> int:
+    from reformation.scenario import builtin_names, load_scenario
+    from reformation.topology.report import report_text, topology_report
+
+    src = args.input
+    if src in builtin_names() or src.endswith(".toml"):
+        s = load_scenario(src)
+        A, default_root, label = s.formation.matrix, s.agents.leader, s.name
+    else:
+        A, default_root, label = _read_matrix(Path(src)), 1, src
+    root = args.root if args.root is not None else default_root
+    report = topology_report(A, root)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(report_text(report, label))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from reformation import __version__
+
+    p = argparse.ArgumentParser(prog="reformation", description="Formation control with moving-obstacle avoidance and topology recovery.")
+    p.add_argument("--version", action="version", version=f"reformation {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="simulate scenarios; write metrics, trajectory, resolved scenario and figures")
+    r.add_argument("scenario", nargs="+", help="built-in name (see `reformation scenarios`) or TOML path")
+    r.add_argument("--out", help="output folder (default results/NAME; with one scenario, DIR itself)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field, e.g. topology.comm_range=2.5 (TOML value)")
+    r.add_argument("--law", help="avoidance law (keeps the parameters it shares with the scenario's law)")
+    r.add_argument("--no-figures", action="store_true", help="skip the figures")
+    r.set_defaults(func=_cmd_run)
+    s = sub.add_parser("scenarios", help="list the built-in scenarios")
+    s.set_defaults(func=_cmd_scenarios)
+    t = sub.add_parser("topology", help="Theorem 2 resilience analysis of a formation graph")
+    t.add_argument("input", help="scenario (built-in name or TOML path) or adjacency matrix file (rows of 0/1)")
+    t.add_argument("--root", type=int, help="root agent, numbered from 1 (default: the scenario's leader, or 1)")
+    t.add_argument("--json", action="store_true", help="print one JSON object")
+    t.set_defaults(func=_cmd_topology)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except InputError as exc:
+        print(f"reformation: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

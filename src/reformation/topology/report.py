@@ -1,0 +1,81 @@
+"""Resilience report for the CLI: :func:`analyze` renumbered from 1, and its text form.
+
+Agents are numbered from 1 in the report, as in the paper; each ``[i, j]`` pair of a
+cut is the matrix entry ``a_ij`` (arc j -> i).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from reformation.topology.resilience import analyze, theorem2_verdict, validate_adjacency
+from reformation.validation import InputError
+
+__all__ = ["topology_report", "report_text"]
+
+
+def topology_report(A, root: int) -> dict:
+    """Report for adjacency ``A`` with ``root`` numbered from 1."""
+    A = validate_adjacency(np.asarray(A, dtype=float))
+    n = A.shape[0]
+    if isinstance(root, bool) or not isinstance(root, (int, np.integer)) or not 1 <= root <= n:
+        raise InputError(f"root must be an agent number between 1 and {n}; got {root!r}")
+    out = analyze(A, int(root) - 1)
+
+    def one(pairs):
+        return [[int(i) + 1, int(j) + 1] for i, j in pairs]
+
+    n_res = out["fixed_root_resilience"]
+    verdicts = []
+    if out["reaches_all"]:
+        for n_del in (n_res, n_res + 1):
+            v = theorem2_verdict(A, int(root) - 1, n_del)
+            verdicts.append({
+                "n": n_del, "holds": v.holds, "cut_condition": v.cut_condition,
+                "violating_cut": one(v.violating_cut.arcs) if v.violating_cut else None,
+            })
+    return {
+        "n_agents": n,
+        "root": int(root),
+        "undirected": out["undirected"],
+        "reaches_all": out["reaches_all"],
+        "fixed_root_resilience": n_res,
+        "any_root_resilience": out["any_root_resilience"],
+        "link_resilience": out["link_resilience"],
+        "min_cut": one(out["min_cut"]),
+        "cut_off": [a + 1 for a in out["cut_off"]],
+        "min_link_cut": one(out["min_link_cut"]),
+        "link_cut_off": [a + 1 for a in out["link_cut_off"]],
+        "certificate": [one(tree) for tree in out["packing"]],
+        "theorem2": verdicts,
+        "step_bound_gershgorin": out["step_bound_gershgorin"],
+        "step_bound_spectral": out["step_bound_spectral"],
+        "warnings": [w for w in out["warnings"]],
+    }
+
+
+def report_text(r: dict, label: str) -> str:
+    def arcs(pairs):
+        return ", ".join(f"{j}->{i}" for i, j in pairs) or "none"
+
+    def bound(x):
+        return "inf" if x is None else f"{x:.6g}"
+
+    lines = [
+        f"topology of {label}: {r['n_agents']} agents, root {r['root']}, {'undirected' if r['undirected'] else 'directed'}",
+        f"  fixed-root resilience : {r['fixed_root_resilience']}  (any {r['fixed_root_resilience']} arcs may break; every agent still hears agent {r['root']})",
+        f"  link resilience       : {r['link_resilience']}  (counting a broken two-way link once)",
+        f"  any-root resilience   : {r['any_root_resilience']}  (some spanning tree, any root, survives)",
+        f"  weakest cut           : {len(r['min_cut'])} arcs {arcs(r['min_cut'])} cut off agents {r['cut_off']}",
+    ]
+    for v in r["theorem2"]:
+        verdict = "holds" if v["holds"] else f"fails (cut {arcs(v['violating_cut'])})"
+        lines.append(f"  Theorem 2, n = {v['n']}     : {verdict}")
+    if r["certificate"]:
+        lines.append(f"  certificate           : {len(r['certificate'])} arc-disjoint spanning arborescences from agent {r['root']} (Edmonds)")
+        for k, tree in enumerate(r["certificate"], 1):
+            lines.append(f"    T{k}: {arcs(tree)}")
+    lines.append(f"  step bound gain*dt <   {bound(r['step_bound_spectral'])} (exact, spectral); {bound(r['step_bound_gershgorin'])} (Gershgorin, sufficient)")
+    for w in r["warnings"]:
+        lines.append(f"  warning: {w}")
+    return "\n".join(lines)

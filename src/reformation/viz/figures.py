@@ -1,0 +1,176 @@
+"""Figures of one run, from its trajectory arrays (batch element 0).
+
+* ``snapshots.png``: before, during and after the encounter, links of A drawn solid when
+  up and dashed red when broken (as Fig. 5(a)-(c));
+* ``formation_error.png``: max and RMS formation error against time (Fig. 5(d));
+* ``links.png``: link-status timeline, one row per link of A; the maximum outage the
+  graph tolerates (its resilience), when given, is marked where it was exceeded;
+* ``clearance.png``: nearest agent-obstacle distance against time, with the collision
+  and protection radii.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["save_figures", "encounter_times"]
+
+
+def _mpl():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def encounter_times(traj: dict, metrics: dict) -> tuple[float, float, float]:
+    """(before, during, after) times for the snapshots.
+
+    During: the moment most arcs were down after settling, else the closest approach.
+    Before: 10 s before avoidance first acted after settling (or the settle time).
+    After: the end of the run.
+    """
+    t = traj["t"]
+    up = traj["up"][:, 0]
+    settle = metrics.get("settle_time") or 0.0
+    post = t >= settle
+    down = (~up).sum(axis=1) * post
+    if down.max() > 0:
+        during = t[int(np.argmax(down))]
+    elif traj["obstacles"].shape[2]:
+        d = np.linalg.norm(traj["positions"][:, 0, :, None] - traj["obstacles"][:, 0, None], axis=-1).min(axis=(1, 2))
+        during = t[int(np.argmin(np.where(post, d, np.inf)))]
+    else:
+        during = t[len(t) // 2]
+    active = (np.linalg.norm(traj["u_obs"][:, 0], axis=-1) > 0).any(axis=1) & post
+    first = t[int(np.argmax(active))] if active.any() else during
+    before = max(settle, min(first, during) - 10.0)
+    return float(before), float(during), float(t[-1])
+
+
+def _index(t, when):
+    return int(np.argmin(np.abs(t - when)))
+
+
+def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", protection_radius: float | None = None,
+                 collision_radius: float | None = None, predicted_resilience: int | None = None) -> list[Path]:
+    plt = _mpl()
+    out_dir = Path(out_dir)
+    t = traj["t"]
+    pos = traj["positions"][:, 0]
+    obs = traj["obstacles"][:, 0]
+    up = traj["up"][:, 0]
+    arcs = traj["arcs"]
+    pairs = traj["link_pairs"]
+    link_of_arc = traj["link_of_arc"]
+    leader = int(traj["leader"])
+    n = pos.shape[1]
+    link_up = np.ones((len(t), len(pairs)), bool)
+    for k in range(len(pairs)):
+        link_up[:, k] = up[:, link_of_arc == k].all(axis=1)
+    written = []
+
+    # snapshots
+    times = encounter_times(traj, metrics)
+    fig, axes = plt.subplots(1, 3, figsize=(15, 5), sharex=True, sharey=True)
+    lo = np.minimum(pos.reshape(-1, 2).min(0), obs.reshape(-1, 2).min(0) if obs.size else np.inf) - 1
+    hi = np.maximum(pos.reshape(-1, 2).max(0), obs.reshape(-1, 2).max(0) if obs.size else -np.inf) + 1
+    for ax, label, when in zip(axes, ("before", "during", "after"), times):
+        k = _index(t, when)
+        ax.plot(pos[: k + 1, :, 0], pos[: k + 1, :, 1], lw=0.6, color="0.75")
+        if obs.size:
+            ax.plot(obs[: k + 1, :, 0], obs[: k + 1, :, 1], lw=0.6, ls=":", color="tab:orange")
+        for li, (i, j) in enumerate(pairs):
+            xy = pos[k, [i, j]]
+            if link_up[k, li]:
+                ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1.2)
+            else:
+                ax.plot(xy[:, 0], xy[:, 1], color="tab:red", lw=1.2, ls="--")
+        colors = ["tab:green" if a == leader else "tab:blue" for a in range(n)]
+        ax.scatter(pos[k, :, 0], pos[k, :, 1], c=colors, zorder=3, s=40)
+        for a in range(n):
+            ax.annotate(str(a + 1), pos[k, a], textcoords="offset points", xytext=(4, 4), fontsize=9)
+        if obs.size:
+            ax.scatter(obs[k, :, 0], obs[k, :, 1], marker="X", color="tab:orange", s=80, zorder=4)
+            if protection_radius:
+                for o in obs[k]:
+                    ax.add_patch(plt.Circle(o, protection_radius, fill=False, ls=":", color="tab:orange"))
+        ax.set_title(f"{label}: t = {t[k]:.1f} s")
+        ax.set_aspect("equal")
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_xlabel("x [m]")
+    axes[0].set_ylabel("y [m]")
+    fig.suptitle(f"{title}  (solid: link up, dashed red: broken, X: obstacle)")
+    fig.tight_layout()
+    written.append(_save(fig, out_dir / "snapshots.png", plt))
+
+    # formation error
+    err = traj["error"][:, 0]
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(t, err.max(axis=1), label="max over agents")
+    ax.plot(t, np.sqrt((err ** 2).mean(axis=1)), label="RMS over agents")
+    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("|p_i - p_leader - Delta_i| [m]")
+    ax.set_title(f"{title}: formation error")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    written.append(_save(fig, out_dir / "formation_error.png", plt))
+
+    # link timeline
+    fig, ax = plt.subplots(figsize=(8, 1.2 + 0.35 * max(len(pairs), 1)))
+    for li, (i, j) in enumerate(pairs):
+        down = ~link_up[:, li]
+        ax.fill_between(t, li - 0.4, li + 0.4, where=~down, color="tab:blue", step="mid", lw=0)
+        ax.fill_between(t, li - 0.4, li + 0.4, where=down, color="tab:red", step="mid", lw=0)
+    ax.set_yticks(range(len(pairs)), [f"{i + 1}-{j + 1}" for i, j in pairs])
+    ax.set_xlabel("t [s]")
+    if predicted_resilience is not None:
+        outage = (~up).sum(axis=1)
+        over = outage > predicted_resilience
+        if over.any():
+            ax.fill_between(t, -0.5, len(pairs) - 0.5, where=over, color="k", alpha=0.15, step="mid", lw=0,
+                            label=f"arcs down > resilience {predicted_resilience}")
+            ax.legend(loc="upper right", fontsize=8)
+    settle = metrics.get("settle_time")
+    if settle is not None:
+        ax.axvline(settle, color="k", ls=":", lw=1)
+    ax.set_title(f"{title}: links of A (blue up, red down; dotted: settled)")
+    fig.tight_layout()
+    written.append(_save(fig, out_dir / "links.png", plt))
+
+    # clearance
+    fig, ax = plt.subplots(figsize=(8, 4))
+    if obs.size:
+        d = np.linalg.norm(pos[:, :, None] - obs[:, None], axis=-1).min(axis=(1, 2))
+        ax.plot(t, d, label="nearest agent-obstacle")
+        if collision_radius is not None:
+            ax.axhline(collision_radius, color="tab:red", ls="--", label=f"collision radius {collision_radius:g} m")
+        if protection_radius is not None:
+            ax.axhline(protection_radius, color="tab:orange", ls=":", label=f"protection radius {protection_radius:g} m")
+        ax.set_yscale("log")
+        ax.legend()
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("distance [m]")
+    ax.set_title(f"{title}: clearance (min {metrics.get('min_clearance') or float('nan'):.3f} m)")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    written.append(_save(fig, out_dir / "clearance.png", plt))
+    return written
+
+
+def _save(fig, path: Path, plt) -> Path:
+    from reformation.results import atomic_write_bytes
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    atomic_write_bytes(path, buf.getvalue())
+    return path
