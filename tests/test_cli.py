@@ -1,0 +1,107 @@
+"""The command line: outputs, the resolved scenario, exit codes and one-line errors."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from reformation.cli import main
+
+
+def run_cli(*args):
+    proc = subprocess.run([sys.executable, "-m", "reformation.cli", *args], capture_output=True, text=True)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+@pytest.fixture(scope="module")
+def linear_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("linear")
+    assert main(["run", "paper-linear", "--out", str(out)]) == 0
+    return out
+
+
+def test_run_writes_everything(linear_run):
+    names = {p.name for p in linear_run.iterdir()}
+    assert {"metrics.json", "trajectory.npz", "scenario.toml", "snapshots.png", "formation_error.png",
+            "links.png", "clearance.png"} <= names
+    assert not [n for n in names if n.endswith(".tmp")]
+    m = json.loads((linear_run / "metrics.json").read_text())
+    for key in ("min_clearance", "collisions", "links_broken", "links_recovered", "links_down_at_end",
+                "extra_links", "max_simultaneous_outage", "final_formation_error", "formation_restored",
+                "recovery_time", "steps", "dt", "predicted_resilience"):
+        assert key in m
+    assert m["steps"] == 3000 and m["dt"] == 0.05
+    assert m["predicted_resilience"] == 1
+
+
+def test_resolved_scenario_reproduces_metrics(linear_run, tmp_path):
+    out = tmp_path / "again"
+    assert main(["run", str(linear_run / "scenario.toml"), "--out", str(out), "--no-figures"]) == 0
+    first = json.loads((linear_run / "metrics.json").read_text())
+    second = json.loads((out / "metrics.json").read_text())
+    assert first == second
+
+
+def test_set_and_law_options(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "paper-linear", "--out", str(out), "--no-figures", "--law", "none",
+                 "--set", "simulation.duration=5.0", "--set", "topology.comm_range=3.5"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["law"] == "none" and m["steps"] == 100
+    assert "comm_range = 3.5" in (out / "scenario.toml").read_text()
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["run", "paper-lineer"], "did you mean 'paper-linear'"),
+    (["run", "paper-linear", "--law", "papr"], "did you mean 'paper'"),
+    (["run", "paper-linear", "--set", "topology.comm_rang=2"], "did you mean 'comm_range'"),
+    (["run", "paper-linear", "--set", "topology.comm_range=-1"], "topology.comm_range must be > 0"),
+    (["run", "paper-linear", "--set", "simulation.dt=0.5", "--set", "sensing.sampling_period=0.5"], "formation.gain * simulation.dt must be <"),
+    (["run", "paper-linear", "--set", "avoidance.protection_radius=1.5"], "protection_radius must be <"),
+    (["run", "paper-linear", "--set", "nonsense"], "--set must be KEY=VALUE"),
+    (["topology", "no-such-file.txt"], "INPUT must be"),
+    (["topology", "paper-linear", "--root", "9"], "root must be an agent number between 1 and 5"),
+])
+def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
+    code, out, err = run_cli(*args)
+    assert code == 2
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert needle in err
+
+
+def test_scenarios_lists_builtins():
+    code, out, _ = run_cli("scenarios")
+    assert code == 0
+    assert [line.split()[0] for line in out.splitlines()] == ["paper-broken", "paper-circular", "paper-linear"]
+
+
+def test_topology_json_on_scenario():
+    code, out, _ = run_cli("topology", "paper-broken", "--json")
+    assert code == 0
+    r = json.loads(out)
+    for key in ("fixed_root_resilience", "any_root_resilience", "link_resilience", "undirected", "min_cut",
+                "cut_off", "step_bound_gershgorin", "step_bound_spectral"):
+        assert key in r
+    # The leader (5) sends to agent 3 only: that arc alone cuts everyone off.
+    assert r["fixed_root_resilience"] == 0 and r["min_cut"] == [[3, 5]] and r["cut_off"] == [1, 2, 3, 4]
+
+
+def test_topology_matrix_file(tmp_path):
+    # Directed 3-cycle 1 -> 2 -> 3 -> 1 (a_21 = a_32 = a_13 = 1), root 1: one arc cuts it;
+    # with any root, one deletion leaves a Hamiltonian path (still a spanning tree), two do not.
+    f = tmp_path / "cycle.txt"
+    f.write_text("0 0 1\n1, 0, 0\n0 1 0\n")
+    code, out, _ = run_cli("topology", str(f), "--json")
+    assert code == 0
+    r = json.loads(out)
+    assert r["fixed_root_resilience"] == 0 and r["any_root_resilience"] == 1 and not r["undirected"]
+    code, out, _ = run_cli("topology", str(f))
+    assert code == 0 and "fixed-root resilience : 0" in out
+
+
+def test_topology_bad_matrix(tmp_path):
+    f = tmp_path / "bad.txt"
+    f.write_text("0 2\n1 0\n")
+    code, _, err = run_cli("topology", str(f))
+    assert code == 2 and "adjacency entries must be 0 or 1; got 2" in err

@@ -1,0 +1,112 @@
+"""Regression tests of the three paper scenarios (Section V).
+
+The qualitative assertions are what the paper reports (Figs. 5, 6, 8); the numbers are
+what `reformation run` gave for the built-in scenarios on 2026-12-14 (reformation 0.1.0,
+NumPy 2.4): recorded from the model, not tuned toward the paper.
+"""
+
+import numpy as np
+import pytest
+
+from reformation.scenario import load_scenario
+from reformation.simulate import simulate
+from reformation.topology.links import dense_adjacency
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return {name: simulate(load_scenario(name)) for name in ("paper-linear", "paper-circular", "paper-broken")}
+
+
+@pytest.fixture(scope="module")
+def runs_without_avoidance():
+    return {name: simulate(load_scenario(name, law="none"), record=False).metrics
+            for name in ("paper-linear", "paper-circular")}
+
+
+@pytest.mark.parametrize("name", ["paper-linear", "paper-circular"])
+def test_recoverable_scenarios_match_the_paper(runs, runs_without_avoidance, name):
+    m = runs[name].metrics
+    assert sum(m["avoidance_active_steps"]) > 0                     # avoidance triggers
+    assert m["links_broken"] >= 1                                    # a link of A breaks ...
+    assert runs_without_avoidance[name]["links_broken"] == 0         # ... because of the avoidance
+    assert m["links_recovered"] == m["links_broken"]                 # every link recovers
+    assert m["links_down_at_end"] == 0 and m["extra_links"] == 0
+    assert m["final_formation_error"] < 0.01
+    assert m["formation_restored"]
+
+
+def test_paper_linear_recorded(runs):
+    m = runs["paper-linear"].metrics
+    # The paper (Fig. 5(b)) shows links 4-2 and 4-1 breaking; the model breaks 1-4 only
+    # (two arcs), once, and agents 1 and 4 are the ones that avoid.
+    broken = {k for k, v in m["link_events"].items() if v["breaks"]}
+    assert broken == {"1-4"}
+    assert m["link_events"]["1-4"]["arc_breaks"] == 2
+    assert [n > 0 for n in m["avoidance_active_steps"]] == [True, False, False, True, False]
+    assert m["collisions"] == 0
+    assert m["min_clearance"] == pytest.approx(0.21572, abs=1e-4)
+    assert m["max_simultaneous_outage"] == 2
+    assert m["recovery_time"] == pytest.approx(13.2, abs=0.06)
+    assert m["settle_time"] == pytest.approx(10.1, abs=0.06)
+
+
+def test_paper_linear_without_avoidance_collides(runs_without_avoidance):
+    # With law "none" agent 4 passes through the obstacle: closest 0.141 m < 0.2 m radius.
+    m = runs_without_avoidance["paper-linear"]
+    assert m["collisions"] == 1
+    assert m["min_clearance"] == pytest.approx(0.1412, abs=1e-3)
+
+
+def test_paper_circular_recorded(runs):
+    m = runs["paper-circular"].metrics
+    broken = {k for k, v in m["link_events"].items() if v["breaks"]}
+    assert broken == {"1-4"}
+    # The leader (agent 5) and agent 3 meet the circle and avoid.
+    assert [n > 0 for n in m["avoidance_active_steps"]] == [False, False, True, False, True]
+    assert m["collisions"] == 0
+    assert m["min_clearance"] == pytest.approx(0.7838, abs=1e-3)
+
+
+def test_paper_circular_head_on_heading_collides():
+    # The heading (1, 1) to (10, 10) (docs/paper.md): the circle meets the leader and
+    # agent 3 head-on, the paper law lets it through and no link breaks.
+    s = load_scenario("paper-circular", {"leader.goal": [10.0, 10.0], "leader.velocity": [0.1, 0.1]})
+    m = simulate(s, record=False).metrics
+    assert m["collisions"] >= 1
+    assert m["min_clearance"] < 0.2
+    assert m["links_broken"] == 0
+
+
+def test_paper_broken_matches_the_paper(runs):
+    r = runs["paper-broken"]
+    m = r.metrics
+    assert m["max_simultaneous_outage"] == 3                          # three arcs break
+    assert m["arcs_down_at_end"] == 3 and m["links_down_at_end"] == 2
+    assert not m["formation_restored"]
+    assert m["final_formation_error"] > 1.0
+    # Agents 1 and 2 (indices 0, 1) are cut off from the leader at the end.
+    import networkx as nx
+    A_end = dense_adjacency(r.trajectory["up"][-1], r.trajectory["arcs"], 5)[0]
+    g = nx.DiGraph([(j, i) for i, j in zip(*np.nonzero(A_end))])
+    g.add_nodes_from(range(5))
+    reached = nx.descendants(g, 4)
+    assert {0, 1}.isdisjoint(reached)
+    # Recorded: so are agents 3 and 4 (arc 5 -> 3 broke too), which the paper does not report.
+    assert reached == set()
+    assert {k for k, v in m["link_events"].items() if v["down_at_end"]} == {"1-4", "3-5"}
+
+
+@pytest.mark.parametrize("name", ["paper-linear", "paper-circular", "paper-broken"])
+def test_links_never_outside_A(runs, name):
+    r = runs[name]
+    A = r.scenario.formation.matrix
+    dense = dense_adjacency(r.trajectory["up"].reshape(-1, r.trajectory["up"].shape[-1]), r.trajectory["arcs"], A.shape[0])
+    assert np.all(dense <= A[None])
+    assert r.metrics["extra_links"] == 0
+
+
+@pytest.mark.parametrize("name", ["paper-linear", "paper-broken"])
+def test_rerun_is_bit_identical(runs, name):
+    again = simulate(load_scenario(name), record=False).metrics
+    assert again == runs[name].metrics
