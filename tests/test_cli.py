@@ -98,6 +98,8 @@ def test_topology_matrix_file(tmp_path):
     assert r["fixed_root_resilience"] == 0 and r["any_root_resilience"] == 1 and not r["undirected"]
     code, out, _ = run_cli("topology", str(f))
     assert code == 0 and "fixed-root resilience : 0" in out
+    # Warnings are numbered from 1 as well: agent 1 hears agent 3 (a_13 = 1).
+    assert "root 1 has in-neighbours [3]" in out
 
 
 def test_topology_bad_matrix(tmp_path):

@@ -349,11 +349,14 @@ def first_order_change(P: np.ndarray, V: np.ndarray, u: np.ndarray) -> np.ndarra
     Returns
     -------
     numpy.ndarray
-        ``(...)``, m/s; ``0`` where ``X x V = 0`` (on the line, where ``d_m`` has no
-        derivative) or ``|V| = 0``.
+        ``(...)``, m/s; ``0`` where ``|V| = 0``. Where ``X x V = 0`` (the obstacle on the
+        relative-motion line, ``d_m = 0``) ``d_m = |c|`` has no two-sided derivative; the
+        forward one, ``|u x V| / |V| >= 0``, is returned (``d_m`` cannot fall below 0).
     """
     speed = np.linalg.norm(V, axis=-1)
-    rate = cross(u, V) * np.sign(cross(-P, V))
+    uv = cross(u, V)
+    side = np.sign(cross(-P, V))
+    rate = np.where(side == 0, np.abs(uv), uv * side)
     return np.divide(rate, speed, out=np.zeros_like(rate), where=speed > 0)
 
 

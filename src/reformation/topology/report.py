@@ -50,8 +50,24 @@ def topology_report(A, root: int) -> dict:
         "theorem2": verdicts,
         "step_bound_gershgorin": out["step_bound_gershgorin"],
         "step_bound_spectral": out["step_bound_spectral"],
-        "warnings": [w for w in out["warnings"]],
+        "warnings": _warnings(A, int(root) - 1, out),
     }
+
+
+def _warnings(A: np.ndarray, root: int, out: dict) -> list[str]:
+    """The warnings of :func:`analyze`, with agents numbered from 1."""
+    warnings = []
+    if A.shape[0] == 1:
+        warnings.append("single agent: no arcs to delete; resilience reported as 0 by convention")
+    in_nbrs = [int(j) + 1 for j in np.flatnonzero(A[root])]
+    if in_nbrs:
+        warnings.append(f"root {root + 1} has in-neighbours {in_nbrs}: eq. (2) moves it too; "
+                        "fixed-root and any-root resilience may differ")
+    if not out["reaches_all"]:
+        warnings.append(f"root {root + 1} does not reach agents {[a + 1 for a in out['cut_off']]}")
+    if out["step_bound_spectral"] == 0.0:
+        warnings.append("no positive gain*dt gives a stable Euler step (a Laplacian mode does not decay)")
+    return warnings
 
 
 def report_text(r: dict, label: str) -> str:
@@ -63,7 +79,7 @@ def report_text(r: dict, label: str) -> str:
 
     lines = [
         f"topology of {label}: {r['n_agents']} agents, root {r['root']}, {'undirected' if r['undirected'] else 'directed'}",
-        f"  fixed-root resilience : {r['fixed_root_resilience']}  (any {r['fixed_root_resilience']} arcs may break; every agent still hears agent {r['root']})",
+        f"  fixed-root resilience : {r['fixed_root_resilience']}  (after any {r['fixed_root_resilience']} arc deletions every agent still hears agent {r['root']})",
         f"  link resilience       : {r['link_resilience']}  (counting a broken two-way link once)",
         f"  any-root resilience   : {r['any_root_resilience']}  (some spanning tree, any root, survives)",
         f"  weakest cut           : {len(r['min_cut'])} arcs {arcs(r['min_cut'])} cut off agents {r['cut_off']}",

@@ -1,0 +1,193 @@
+"""Eq. (2), the formation law over the real-time adjacency, and the formation error."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from degenerate import ARC_CASES
+from reformation.formation import arcs_from_adjacency, formation_error, formation_velocity, scatter_add
+
+# --- a 3-agent hand example -------------------------------------------------------------
+# Offsets Delta_0 = (0, 0), Delta_1 = (1, 0), Delta_2 = (0, 1); positions p_0 = (0, 0),
+# p_1 = (2, 0), p_2 = (0, 3); so p_i - Delta_i = s_0 = (0, 0), s_1 = (1, 0), s_2 = (0, 2).
+# Arcs (receiver i, sender j): 1 -> 0, 2 -> 0, 0 -> 1, 1 -> 2.  eps = 0.5.
+OFFSETS = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+POS = np.array([[[0.0, 0.0], [2.0, 0.0], [0.0, 3.0]]])
+ARCS = np.array([[0, 1], [0, 2], [1, 0], [2, 1]], dtype=np.intp)
+
+
+def test_formation_velocity_hand_example():
+    # u_0 = 0.5 ((s_1 - s_0) + (s_2 - s_0)) = 0.5 ((1, 0) + (0, 2)) = (0.5, 1.0)
+    # u_1 = 0.5 (s_0 - s_1) = 0.5 (-1, 0)                            = (-0.5, 0.0)
+    # u_2 = 0.5 (s_1 - s_2) = 0.5 (1, -2)                            = (0.5, -1.0)
+    u = formation_velocity(POS, OFFSETS, ARCS, np.ones((1, 4), bool), gain=0.5)
+    np.testing.assert_allclose(u, [[[0.5, 1.0], [-0.5, 0.0], [0.5, -1.0]]], rtol=0, atol=1e-15)
+
+
+def test_inactive_arc_contributes_nothing():
+    # Arc 2 -> 0 down: u_0 = 0.5 (s_1 - s_0) = (0.5, 0.0); the other agents as before.
+    active = np.array([[True, False, True, True]])
+    u = formation_velocity(POS, OFFSETS, ARCS, active, gain=0.5)
+    np.testing.assert_allclose(u, [[[0.5, 0.0], [-0.5, 0.0], [0.5, -1.0]]], rtol=0, atol=1e-15)
+
+
+def test_all_arcs_inactive_gives_zero():
+    u = formation_velocity(POS, OFFSETS, ARCS, np.zeros((1, 4), bool), gain=0.5)
+    np.testing.assert_array_equal(u, np.zeros((1, 3, 2)))
+
+
+def test_arcs_from_adjacency_receiver_sender_row_major():
+    # a_ij = 1: j sends to i. Rows 0: a_01, a_02; row 1: a_10; row 2: a_21 -> the ARCS above.
+    A = np.array([[0, 1, 1], [1, 0, 0], [0, 1, 0]])
+    np.testing.assert_array_equal(arcs_from_adjacency(A), ARCS)
+
+
+@pytest.mark.parametrize(("leader", "expected"), [
+    # leader 0: agent 1: (2,0) - (0,0) - (1,0) = (1, 0) -> 1; agent 2: (0,3) - (0,1) = (0, 2) -> 2
+    (0, [0.0, 1.0, 2.0]),
+    # leader 1: agent 0: (0,0) - (2,0) - ((0,0) - (1,0)) = (-1, 0) -> 1;
+    #           agent 2: (0,3) - (2,0) - ((0,1) - (1,0)) = (-2,3) - (-1,1) = (-1, 2) -> sqrt(5)
+    (1, [1.0, 0.0, np.sqrt(5.0)]),
+])
+def test_formation_error_hand_example(leader, expected):
+    np.testing.assert_allclose(formation_error(POS, OFFSETS, leader), [expected], rtol=1e-15, atol=0)
+
+
+# --- scatter_add: fast kernel against the slow references -------------------------------
+
+
+def _scatter_loop(values, index, n):
+    """Slow reference: explicit Python loops."""
+    b, e, d = values.shape
+    out = np.zeros((b, n, d))
+    for bb in range(b):
+        for ee in range(e):
+            for dd in range(d):
+                out[bb, index[ee], dd] += values[bb, ee, dd]
+    return out
+
+
+def _scatter_add_at(values, index, n):
+    """Slow reference: np.add.at (unbuffered)."""
+    out = np.zeros((values.shape[0], n, values.shape[2]))
+    np.add.at(out, (slice(None), index), values)
+    return out
+
+
+@pytest.mark.parametrize("reference", [_scatter_loop, _scatter_add_at], ids=["loops", "add.at"])
+@pytest.mark.parametrize(("b", "e", "n", "d"), [
+    (1, 0, 3, 2),     # E = 0
+    (2, 0, 1, 2),     # E = 0, one target
+    (1, 1, 1, 1),
+    (3, 7, 4, 2),
+    (2, 50, 3, 2),    # many repeated indices (50 arcs into 3 targets)
+    (4, 9, 9, 3),
+])
+def test_scatter_add_matches_slow_reference(reference, b, e, n, d):
+    rng = np.random.default_rng(1000 * b + 100 * e + 10 * n + d)
+    values = rng.normal(size=(b, e, d))
+    index = rng.integers(0, n, size=e).astype(np.intp)
+    got = scatter_add(values, index, n)
+    assert got.shape == (b, n, d)
+    # Same additions, possibly in another order: agree to a few ulp of the largest partial sum.
+    np.testing.assert_allclose(got, reference(values, index, n), rtol=1e-12, atol=1e-12)
+
+
+def test_scatter_add_all_into_one_target():
+    # 1 + 2 + 3 = 6 into target 1; targets 0 and 2 get nothing.
+    values = np.array([[[1.0], [2.0], [3.0]]])
+    np.testing.assert_array_equal(scatter_add(values, np.array([1, 1, 1]), 3), [[[0.0], [6.0], [0.0]]])
+
+
+@pytest.mark.parametrize(("name", "n", "arcs"), ARC_CASES, ids=[c[0] for c in ARC_CASES])
+def test_formation_velocity_degenerate_arcs_match_reference(name, n, arcs):
+    rng = np.random.default_rng(7)
+    pos = rng.normal(size=(2, n, 2))
+    off = rng.normal(size=(n, 2))
+    active = np.ones((2, arcs.shape[0]), bool)
+    u = formation_velocity(pos, off, arcs, active, gain=1.5)
+    ref = np.zeros((2, n, 2))
+    for i, j in arcs:
+        ref[:, i] += 1.5 * ((pos[:, j] - off[j]) - (pos[:, i] - off[i]))
+    assert u.shape == (2, n, 2)
+    np.testing.assert_allclose(u, ref, rtol=1e-12, atol=1e-12)
+
+
+# --- properties ---------------------------------------------------------------------------
+
+coord = st.floats(-100, 100, allow_nan=False, allow_infinity=False)
+
+
+@st.composite
+def formations(draw, max_n=6, max_b=3):
+    n = draw(st.integers(1, max_n))
+    b = draw(st.integers(1, max_b))
+    mask = draw(hnp.arrays(bool, (n, n)))
+    np.fill_diagonal(mask, False)
+    arcs = arcs_from_adjacency(mask.astype(int))
+    pos = draw(hnp.arrays(float, (b, n, 2), elements=coord))
+    off = draw(hnp.arrays(float, (n, 2), elements=coord))
+    active = draw(hnp.arrays(bool, (b, arcs.shape[0])))
+    gain = draw(st.floats(0.01, 10))
+    return pos, off, arcs, active, gain
+
+
+@settings(max_examples=60)
+@given(formations(), hnp.arrays(float, (2,), elements=coord))
+def test_translation_invariance(f, shift):
+    # u depends on differences only: adding c to every p_i leaves u unchanged. Float: each
+    # difference carries an error <= 2 ulp(300) ~ 1e-13; summed over <= 5 arcs, times gain
+    # <= 10: below 1e-10.
+    pos, off, arcs, active, gain = f
+    u = formation_velocity(pos, off, arcs, active, gain=gain)
+    v = formation_velocity(pos + shift, off, arcs, active, gain=gain)
+    np.testing.assert_allclose(v, u, rtol=0, atol=1e-10)
+
+
+@settings(max_examples=60)
+@given(formations())
+def test_laplacian_rows_sum_to_zero_and_match_arcs(f):
+    # Eq. (2) is u = -eps L (p - Delta) per coordinate, L = D - A' over the active arcs.
+    # Recover L column by column from the kernel (p - Delta = e_k on x) and compare it with
+    # L built from the arc list; its rows must sum to zero (consensus p - Delta = c is a fixed point).
+    pos, off, arcs, active, gain = f
+    b, n, _ = pos.shape
+    zero_off = np.zeros((n, 2))
+    L_kernel = np.zeros((b, n, n))
+    for k in range(n):
+        basis = np.zeros((b, n, 2))
+        basis[:, k, 0] = 1.0
+        L_kernel[:, :, k] = -formation_velocity(basis, zero_off, arcs, active, gain=1.0)[..., 0]
+    L_arcs = np.zeros((b, n, n))
+    for bb in range(b):
+        for e, (i, j) in enumerate(arcs):
+            if active[bb, e]:
+                L_arcs[bb, i, i] += 1
+                L_arcs[bb, i, j] -= 1
+    np.testing.assert_array_equal(L_kernel, L_arcs)
+    np.testing.assert_array_equal(L_kernel.sum(axis=2), 0.0)
+
+
+@settings(max_examples=60)
+@given(formations())
+def test_batch_consistency(f):
+    # Episode b alone gives exactly the rows it gives inside the batch.
+    pos, off, arcs, active, gain = f
+    u = formation_velocity(pos, off, arcs, active, gain=gain)
+    for b in range(pos.shape[0]):
+        ub = formation_velocity(pos[b : b + 1], off, arcs, active[b : b + 1], gain=gain)
+        np.testing.assert_array_equal(ub, u[b : b + 1])
+
+
+@settings(max_examples=40)
+@given(formations())
+def test_formation_error_zero_in_formation(f):
+    # p_i = p_leader + Delta_i - Delta_leader for all i -> error 0 up to rounding of |p| <= 300.
+    pos, off, _, _, _ = f
+    leader = 0
+    placed = pos[:, leader : leader + 1] + (off - off[leader])[None]
+    np.testing.assert_allclose(formation_error(placed, off, leader), 0.0, rtol=0, atol=1e-12)

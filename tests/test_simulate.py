@@ -1,0 +1,113 @@
+"""The time loop: batch axis, leader motion, feed-forward, metrics bookkeeping."""
+
+import numpy as np
+import pytest
+
+from reformation.scenario import parse_scenario, load_scenario
+from reformation.simulate import build_model, initial_state, simulate, step
+
+
+def two_agent(**sections):
+    """Leader 1 at the origin, follower 2 with slot (-1, 0), one arc 1 -> 2."""
+    raw = {
+        "simulation": {"dt": 0.05, "duration": 20.0},
+        "agents": {"positions": [[0.0, 0.0], [-3.0, 1.0]], "offsets": [[0.0, 0.0], [-1.0, 0.0]], "leader": 1},
+        "formation": {"gain": 1.0, "adjacency": [[0, 0], [1, 0]]},
+        "avoidance": {"law": "none"},
+        "topology": {"comm_range": 10.0},
+    }
+    for k, v in sections.items():
+        raw.setdefault(k, {}).update(v)
+    return parse_scenario(raw)
+
+
+def test_euler_step_by_hand():
+    # Follower error e = (p2 - D2) - (p1 - D1) = (-2, 1); u2 = eps * (-e) = (2, -1);
+    # p2(1) = p2 + dt u2 = (-3, 1) + 0.05 (2, -1) = (-2.9, 0.95).
+    s = two_agent()
+    model = build_model(s)
+    state, info = step(initial_state(model), model, np.random.default_rng(0))
+    np.testing.assert_allclose(info.nominal[0], [[0.0, 0.0], [2.0, -1.0]])
+    np.testing.assert_allclose(state.positions[0, 1], [-2.9, 0.95])
+
+
+def test_error_decays_geometrically():
+    # One arc: e(k) = (1 - eps dt)^k e(0) = 0.95^k (2, -1)... |e(0)| = sqrt(5).
+    r = simulate(two_agent(simulation={"duration": 1.0}))
+    err = r.trajectory["error"][:, 0, 1]
+    k = np.arange(len(err))
+    np.testing.assert_allclose(err, np.sqrt(5) * 0.95 ** k, rtol=1e-12)
+
+
+def test_batch_equals_single_runs():
+    s = load_scenario("paper-linear", {"simulation.duration": 40.0})
+    one = simulate(s, record=False).episode_metrics
+    three = simulate(s, batch=3, record=False).episode_metrics
+    assert len(three) == 3 and all(m == one[0] for m in three)
+
+
+def test_batched_initial_positions():
+    s = two_agent(simulation={"duration": 5.0})
+    p0 = np.asarray(s.agents.positions)[None].repeat(2, 0)
+    p0[1, 1] += [0.0, 0.5]
+    batched = simulate(s, initial_positions=p0).trajectory["positions"]
+    single = simulate(s).trajectory["positions"]
+    np.testing.assert_array_equal(batched[:, 0], single[:, 0])
+    assert not np.allclose(batched[:, 1], single[:, 0])
+
+
+def test_leader_stops_at_goal_and_lag_without_feedforward():
+    # Leader at 0.2 m/s along x to (4, 0), reached at t = 20 s; follower lags by v/eps = 0.2 m.
+    s = two_agent(leader={"motion": "constant_velocity", "velocity": [0.2, 0.0], "goal": [4.0, 0.0],
+                          "tracking_gain": 1.0}, simulation={"duration": 40.0})
+    r = simulate(s)
+    t = r.trajectory["t"]
+    lead = r.trajectory["positions"][:, 0, 0]
+    np.testing.assert_allclose(lead[-1], [4.0, 0.0], atol=1e-6)
+    k = int(np.argmin(np.abs(t - 15.0)))
+    # steady-state lag of a first-order follower behind a ramp: v / eps (discrete: v dt / (1 - (1 - eps dt))) = 0.2
+    assert r.trajectory["error"][k, 0, 1] == pytest.approx(0.2, abs=1e-3)
+    assert r.metrics["final_formation_error"] < 1e-6
+
+
+def test_feedforward_removes_the_lag():
+    s = two_agent(leader={"motion": "constant_velocity", "velocity": [0.2, 0.0], "tracking_gain": 1.0},
+                  formation={"feedforward": True}, simulation={"duration": 30.0})
+    r = simulate(s)
+    assert r.trajectory["error"][-1, 0, 1] < 1e-6
+
+
+def test_waypoint_leader():
+    s = two_agent(leader={"motion": "waypoints", "waypoints": [[1.0, 0.0], [1.0, 1.0]], "speed": 0.5})
+    r = simulate(s)
+    np.testing.assert_allclose(r.trajectory["positions"][-1, 0, 0], [1.0, 1.0], atol=1e-6)
+
+
+def test_link_out_of_range_freezes_follower_and_counts_outage():
+    # comm_range 1 m: the follower starts sqrt(10) m away, never hears the leader, never moves.
+    s = two_agent(topology={"comm_range": 1.0})
+    r = simulate(s)
+    np.testing.assert_array_equal(r.trajectory["positions"][-1, 0, 1], [-3.0, 1.0])
+    m = r.metrics
+    assert m["settle_time"] is None and m["arcs_down_at_end"] == 1 and not m["formation_restored"]
+
+
+def test_collision_counted_once_per_contact():
+    # A static obstacle on the follower's path to its slot, no avoidance: one contact.
+    from reformation.scenario import apply_overrides, scenario_to_dict
+    raw_obs = [{"motion": "static", "position": [-2.0, 0.5], "collision_radius": 0.2}]
+    s = parse_scenario(apply_overrides(scenario_to_dict(two_agent()), {"obstacles": raw_obs}))
+    m = simulate(s, record=False).metrics
+    # the follower moves along the straight line from (-3, 1) to (-1, 0), which passes (-2, 0.5)
+    assert m["collisions"] == 1
+    assert m["min_clearance"] < 0.05
+
+
+def test_unstable_step_refused_unless_allowed():
+    from reformation.validation import InputError
+    with pytest.raises(InputError, match="formation.gain \\* simulation.dt must be < 2"):
+        two_agent(simulation={"dt": 2.5}, sensing={"sampling_period": 2.5}, leader={"tracking_gain": 0.0})
+    s = two_agent(simulation={"dt": 2.5, "allow_unstable": True, "duration": 25.0}, sensing={"sampling_period": 2.5},
+                  leader={"tracking_gain": 0.0})
+    err = simulate(s).trajectory["error"][:, 0, 1]
+    assert err[-1] > err[0]       # |1 - 2.5| = 1.5 > 1: it diverges, as the bound says
