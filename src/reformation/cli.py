@@ -59,7 +59,7 @@ def _cmd_run(args) -> int:
     from reformation.results import save_run
     from reformation.scenario import load_scenario
     from reformation.simulate import simulate
-    from reformation.topology.resilience import fixed_root_resilience
+    from reformation.topology.resilience import fixed_root_resilience, step_bound_gershgorin, step_bound_spectral
 
     overrides = _parse_set(args.set or [])
     scenarios = [load_scenario(src, overrides, law=args.law) for src in args.scenario]   # validate all first
@@ -68,8 +68,12 @@ def _cmd_run(args) -> int:
         out = base if (args.out and len(scenarios) == 1) else base / s.name
         result = simulate(s, progress=sys.stderr.isatty(), record=True)
         predicted = fixed_root_resilience(s.formation.matrix, s.agents.leader_index)
+        A, root = s.formation.matrix, s.agents.leader_index
         extra = {"predicted_resilience": predicted,
-                 "outage_exceeded_resilience": result.metrics["max_simultaneous_outage"] > predicted}
+                 "outage_exceeded_resilience": result.metrics["max_simultaneous_outage"] > predicted,
+                 "gain_dt": s.formation.gain * s.simulation.dt,
+                 "step_bound_gershgorin": _finite(step_bound_gershgorin(A)),
+                 "step_bound_spectral": _finite(step_bound_spectral(A, root))}
         metrics = save_run(result, out, extra_metrics=extra)
         if not args.no_figures:
             from reformation.viz import save_figures
@@ -82,6 +86,10 @@ def _cmd_run(args) -> int:
         print(_summary(s.name, metrics))
         print(f"  -> {out}/")
     return 0
+
+
+def _finite(x: float):
+    return None if x == float("inf") else float(x)
 
 
 def _cmd_scenarios(args) -> int:
