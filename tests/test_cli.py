@@ -60,6 +60,8 @@ def test_set_and_law_options(tmp_path):
     (["run", "paper-linear", "--set", "simulation.dt=0.5", "--set", "sensing.sampling_period=0.5"], "formation.gain * simulation.dt must be <"),
     (["run", "paper-linear", "--set", "avoidance.protection_radius=1.5"], "protection_radius must be <"),
     (["run", "paper-linear", "--set", "nonsense"], "--set must be KEY=VALUE"),
+    (["run", "paper-linear", "--set", "formation.adjacency=[[0,0,0,0,0],[0,0,0,0,0],[0,0,0,0,0],[0,0,0,0,0],[0,0,0,0,0]]"],
+     "formation.adjacency must let the leader (agent 5) reach every agent along arcs of A; got no path to agents [1, 2, 3, 4]"),
     (["topology", "no-such-file.txt"], "INPUT must be"),
     (["topology", "paper-linear", "--root", "9"], "root must be an agent number between 1 and 5"),
 ])

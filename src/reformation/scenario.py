@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reformation.avoidance import law_class, make_law, switch_law
+from reformation.avoidance import make_law, switch_law
 from reformation.validation import (
     InputError, boolean, build, check, number, one_of, optional, points, suggest, text, vector2,
 )
@@ -203,8 +203,9 @@ def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
     law_name = av.pop("law", "paper")
     if not isinstance(law_name, str):
         raise InputError(f"avoidance.law must be a string; got {law_name!r}")
-    law_class(law_name)                           # unknown name -> suggestion
-    make_law(law_name, av)                        # validates the law's parameters
+    law = make_law(law_name, av)                  # unknown name -> suggestion; validates parameters
+    if dataclasses.is_dataclass(law):             # keep every parameter, defaults resolved
+        av = {f.name: _plain(getattr(law, f.name)) for f in dataclasses.fields(law)}
     obstacles_raw = raw.get("obstacles", [])
     if not isinstance(obstacles_raw, list):
         raise InputError(f"obstacles must be an array of tables ([[obstacles]]); got {obstacles_raw!r}")
@@ -282,8 +283,14 @@ def _check_leader(s: Scenario) -> None:
 
 
 def _check_stability(s: Scenario) -> None:
-    from reformation.topology.resilience import step_bound_spectral
+    from reformation.topology.resilience import min_arc_cut, reaches_all, step_bound_spectral
 
+    A, root = s.formation.matrix, s.agents.leader_index
+    if not reaches_all(A, root):
+        missing = [a + 1 for a in min_arc_cut(A, root).cut_off]
+        raise InputError(
+            f"formation.adjacency must let the leader (agent {root + 1}) reach every agent along arcs of A; "
+            f"got no path to agents {missing}")
     h = s.formation.gain * s.simulation.dt
     bound = step_bound_spectral(s.formation.matrix, s.agents.leader_index)
     if not h < bound and not s.simulation.allow_unstable:
