@@ -111,3 +111,12 @@ def test_unstable_step_refused_unless_allowed():
                   leader={"tracking_gain": 0.0})
     err = simulate(s).trajectory["error"][:, 0, 1]
     assert err[-1] > err[0]       # |1 - 2.5| = 1.5 > 1: it diverges, as the bound says
+
+
+def test_time_averaged_formation_error_by_hand():
+    # Follower error sqrt(5) 0.95^k, leader 0, k = 0..20 (21 samples over 1 s):
+    # mean max = sqrt(5) sum 0.95^k / 21, RMS over two agents = max / sqrt(2).
+    m = simulate(two_agent(simulation={"duration": 1.0}), record=False).metrics
+    mean_max = np.sqrt(5) * (1 - 0.95 ** 21) / (1 - 0.95) / 21
+    assert m["mean_formation_error_max"] == pytest.approx(mean_max, rel=1e-12)
+    assert m["mean_formation_error_rms"] == pytest.approx(mean_max / np.sqrt(2), rel=1e-12)

@@ -8,7 +8,8 @@ Definitions (all per episode of the batch):
   distance fell below the obstacle's collision radius; ``agent_collisions`` likewise
   for pairs of agents closer than ``agents.collision_radius``.
 * ``time_in_protection``: per agent, time with an obstacle within the protection radius.
-* formation error ``e_i = |p_i - p_leader - Delta_i|``: max and RMS over agents.
+* formation error ``e_i = |p_i - p_leader - Delta_i|``: max and RMS over agents, their
+  time averages, the peak, and the final max.
 * settled: the first time ``max_i e_i <= settle_tolerance`` with every arc of A up; link
   events before it are the initial transient, counted apart.
 * link events: an arc of A going down (break) or up (recovery); a link (unordered pair)
@@ -51,6 +52,8 @@ class MetricsAccumulator:
         self.effort = np.zeros((B, N))
         self.path_length = np.zeros((B, N))
         self.peak_error = np.zeros(B)
+        self.sum_max_error = np.zeros(B)
+        self.sum_rms_error = np.zeros(B)
         self.peak_error_after_settle = np.zeros(B)
         self.settle_time = np.full(B, np.nan)
         self.prev_up = None
@@ -106,6 +109,8 @@ class MetricsAccumulator:
         # formation error
         emax = error.max(axis=1)
         self.peak_error = np.maximum(self.peak_error, emax)
+        self.sum_max_error += emax
+        self.sum_rms_error += np.sqrt((error ** 2).mean(axis=1))
         all_up = up.all(axis=1)
         settled_before = self.settled
         newly = ~settled_before & (emax <= self.settle_tol) & all_up
@@ -184,6 +189,8 @@ class MetricsAccumulator:
                 "peak_formation_error": float(self.peak_error[b]),
                 "peak_formation_error_after_settle": float(self.peak_error_after_settle[b]),
                 "final_formation_error": final_error,
+                "mean_formation_error_max": float(self.sum_max_error[b] / self.steps),
+                "mean_formation_error_rms": float(self.sum_rms_error[b] / self.steps),
                 "links_broken": int(broken.sum()),
                 "link_break_events": int(self.link_breaks[b].sum()),
                 "arc_break_events": int(self.breaks[b].sum()),
