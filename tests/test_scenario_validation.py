@@ -100,6 +100,13 @@ BAD = [
     # the exact bound 2/lambda_max <= 0.444 < 9 * 0.05 = 0.45.
     ("unstable gain*dt", {"formation.gain": 9.0}, "formation.gain"),
     ("unstable tracking gain", {"leader.tracking_gain": 40.0}, "leader.tracking_gain"),  # 40 * 0.05 = 2 >= 2
+    ("section not a table", {"simulation": 5}, "simulation"),
+    ("avoidance not a table", {"avoidance": "paper"}, "avoidance"),
+    ("obstacles not an array", {"obstacles": {"motion": "static"}}, "obstacles"),
+    ("obstacle not a table", {"obstacles.0": 5}, "obstacles[0]"),
+    ("waypoints without speed", {"obstacles.0.motion": "waypoints", "obstacles.0.waypoints": [[1.0, 1.0]]},
+     "obstacles[0].speed"),
+    ("law name not a string", {"avoidance.law": 3}, "avoidance.law"),
 ]
 
 
@@ -113,8 +120,6 @@ def test_unknown_law_suggests_nearest():
     _one_line_error(lambda: load_scenario("paper-linear", law="corected"), must_contain=("did you mean 'corrected'",))
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: the unknown-law message ('unknown avoidance law 'papr'; did you mean "
-                   "'paper'? ...') does not name the field avoidance.law, unlike every other validation message")
 def test_unknown_law_message_names_field():
     _one_line_error(load_scenario, "paper-linear", {"avoidance.law": "papr"}, must_contain=("avoidance.law",))
 
@@ -130,6 +135,13 @@ def test_allow_unstable_and_stable_steps_accepted(override):
     assert s.formation.gain == override.get("formation.gain", 1.0)
     assert s.leader.tracking_gain == override.get("leader.tracking_gain", 1.0)
     assert s.simulation.allow_unstable is override.get("simulation.allow_unstable", False)
+
+
+@pytest.mark.parametrize(("period", "ratio"), [(0.15, 3), (0.05, 1), (0.3, 6)])
+def test_sampling_period_multiple_of_dt_accepted_despite_rounding(period, ratio):
+    # 0.15 / 0.05 = 2.9999999999999996 in floating point: still a multiple (3).
+    s = load_scenario("paper-linear", {"sensing.sampling_period": period})
+    assert round(s.sensing.sampling_period / s.simulation.dt) == ratio
 
 
 def test_unstable_message_mentions_override():
@@ -195,6 +207,10 @@ def test_with_overrides():
     _one_line_error(with_overrides, s, {"topology.comm_range": -1.0}, must_contain=("topology.comm_range",))
 
 
+def test_with_overrides_can_switch_to_law_none():
+    assert with_overrides(load_scenario("paper-linear"), {"avoidance.law": "none"}).avoidance.law == "none"
+
+
 def test_load_with_law_switch_keeps_accepted_params():
     s = load_scenario("paper-linear", law="none")
     assert s.avoidance.law == "none"
@@ -218,11 +234,10 @@ def test_dumps_parse_round_trip_is_a_fixed_point(name):
     np.testing.assert_array_equal(again.formation.matrix, s.formation.matrix)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: dumps writes every law parameter (approach_gate, cross_sign) but a "
-                   "scenario parsed from a file keeps only the keys it gave in AvoidanceConfig.params, so "
-                   "parse(dumps(s)) != s for every built-in scenario")
 @pytest.mark.parametrize("name", BUILTINS)
 def test_dumps_parse_gives_equal_scenario(name):
+    # Was a bug (parsed AvoidanceConfig.params kept only the keys the file gave, while dumps writes
+    # every law parameter); parse_scenario now stores the resolved parameters.
     s = load_scenario(name)
     assert parse_scenario(tomllib.loads(dumps(s)), source=name) == s
 
@@ -232,3 +247,9 @@ def test_round_trip_of_edited_scenario_is_equal():
     s = parse_scenario(tomllib.loads(dumps(load_scenario("paper-circular"))))
     t = with_overrides(s, {"topology.hysteresis": 0.25, "sensing.mode": "oracle"})
     assert parse_scenario(tomllib.loads(dumps(t))) == t
+    # optional fields (waypoints) present, and leader goal absent (None is left out of the dump)
+    w = with_overrides(s, {"obstacles.0.motion": "waypoints", "obstacles.0.waypoints": [[1.0, 1.0], [2.0, 2.0]],
+                           "obstacles.0.speed": 0.5, "obstacles.0.loop": True, "leader.motion": "waypoints",
+                           "leader.waypoints": [[0.0, 0.0]], "leader.speed": 0.2})
+    assert w.obstacles[0].waypoints == ((1.0, 1.0), (2.0, 2.0))
+    assert parse_scenario(tomllib.loads(dumps(w))) == w

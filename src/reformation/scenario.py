@@ -334,14 +334,21 @@ def load_scenario(source: str | Path, overrides: dict | None = None, *, law: str
 
     ``overrides`` maps dotted keys to values, e.g. ``{"avoidance.law": "corrected",
     "obstacles.0.velocity": [-0.2, -0.1]}``. ``law`` switches the avoidance law first,
-    keeping the parameters the new law accepts (``--law`` on the command line).
+    keeping the parameters the new law accepts (``--law`` on the command line); an
+    ``avoidance.law`` override does the same.
     """
     raw, label = _read_raw(source)
+    return parse_scenario(_override(raw, overrides, law), source=label)
+
+
+def _override(raw: dict, overrides: dict | None, law: str | None) -> dict:
+    """Switch the law (``law`` or an ``avoidance.law`` override), then set the other keys."""
+    overrides = dict(overrides or {})
+    law = overrides.pop("avoidance.law", law)
     if law is not None:
+        raw = dict(raw)
         raw["avoidance"] = switch_law(raw.get("avoidance", {}), law)
-    if overrides:
-        raw = apply_overrides(raw, overrides)
-    return parse_scenario(raw, source=label)
+    return apply_overrides(raw, overrides) if overrides else raw
 
 
 def apply_overrides(raw: dict, overrides: dict) -> dict:
@@ -375,7 +382,7 @@ def _list_index(node: list, part: str, parts: list) -> int:
 
 def with_overrides(scenario: Scenario, overrides: dict) -> Scenario:
     """A copy of ``scenario`` with dotted-key overrides, validated again."""
-    return parse_scenario(apply_overrides(scenario_to_dict(scenario), overrides), source=scenario.name)
+    return parse_scenario(_override(scenario_to_dict(scenario), overrides, None), source=scenario.name)
 
 
 def scenario_to_dict(s: Scenario) -> dict:

@@ -40,7 +40,8 @@ def check_finite_array(field: str, value, *, shape: tuple | None = None, ndim: i
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise InputError(f"{field} must be numeric; got {value!r}") from None
+        want = "numeric" if shape is None else "numeric with shape (" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+        raise InputError(f"{field} must be {want}; got {value!r}") from None
     if ndim is not None and arr.ndim != ndim:
         raise InputError(f"{field} must be a {ndim}-D array; got shape {arr.shape}")
     if shape is not None:

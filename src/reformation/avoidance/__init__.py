@@ -16,7 +16,7 @@ Register a new law with :func:`register`; every registered law must pass
 
 from __future__ import annotations
 
-from reformation.validation import build, unknown_name_error
+from reformation.validation import InputError, build, suggest
 
 __all__ = ["register", "law_names", "law_class", "make_law", "switch_law"]
 
@@ -41,7 +41,9 @@ def law_class(name: str) -> type:
     try:
         return _REGISTRY[name]
     except KeyError:
-        raise unknown_name_error("avoidance law", name, _REGISTRY) from None
+        choices = sorted(_REGISTRY)
+        raise InputError(f"avoidance.law must be one of {', '.join(choices)}; got {name!r}"
+                         f"{suggest(str(name), choices)}") from None
 
 
 def make_law(name: str, params: dict | None = None, *, path: str = "avoidance"):
