@@ -109,3 +109,14 @@ def test_topology_bad_matrix(tmp_path):
     f.write_text("0 2\n1 0\n")
     code, _, err = run_cli("topology", str(f))
     assert code == 2 and "adjacency entries must be 0 or 1; got 2" in err
+
+
+def test_audit_command():
+    # The shares are those of tests/test_audit.py (seed 0): corrected 100 %, paper about 61.5 %.
+    code, out, _ = run_cli("audit", "--samples", "4000", "--json")
+    assert code == 0
+    rows = {r["law"]: r for r in json.loads(out)}
+    assert rows["corrected"]["share_increased"] == 1.0
+    assert 0.55 < rows["paper"]["share_increased"] < 0.68
+    code, out, _ = run_cli("audit", "--samples", "4000")
+    assert code == 0 and "counterexample (paper)" in out

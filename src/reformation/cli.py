@@ -137,6 +137,29 @@ def _cmd_topology(args) -> int:
     return 0
 
 
+def _cmd_audit(args) -> int:
+    from reformation.audit import approach_audit
+
+    laws = [x for x in args.laws.split(",") if x]
+    results = [approach_audit(law, samples=args.samples, seed=args.seed) for law in laws]
+    rows = [r.as_row() for r in results]
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    print(f"Theorem 1 audit: share of sampled approach configurations (|P| <= R, d_m <= r, P.V > 0) "
+          f"in which the push increases d_m ({args.samples} samples, seed {args.seed}, dt 1e-3)")
+    width = max(len(r["law"]) for r in rows)
+    for r in rows:
+        print(f"  {r['law']:<{width}}  {r['share_increased']:7.2%} increase  {r['share_decreased']:7.2%} decrease")
+    for law, res in zip(laws, results):
+        for cx in res.counterexamples[: args.counterexamples]:
+            P, V, u, before, after = cx
+            print(f"  counterexample ({law}): P = {tuple(round(float(x), 3) for x in P)}, "
+                  f"V = {tuple(round(float(x), 3) for x in V)}, push = {tuple(round(float(x), 3) for x in u)}: "
+                  f"d_m {before:.4f} -> {after:.4f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     from reformation import __version__
 
@@ -157,6 +180,14 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--root", type=int, help="root agent, numbered from 1 (default: the scenario's leader, or 1)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=_cmd_topology)
+    a = sub.add_parser("audit", help="Theorem 1 audit: how often each law increases d_m, with counterexamples")
+    a.add_argument("--laws", default="paper,corrected,paper:cross_sign=textbook",
+                   help="comma-separated laws, NAME or NAME:param=value (default: %(default)s)")
+    a.add_argument("--samples", type=int, default=20000)
+    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--counterexamples", type=int, default=2, help="printed per law")
+    a.add_argument("--json", action="store_true")
+    a.set_defaults(func=_cmd_audit)
     return p
 
 

@@ -63,7 +63,7 @@ def _adjacency(field_name, value):
         mat = validate_adjacency(np.asarray(value, dtype=float), field=field_name)
     except InputError:
         raise
-    except (TypeError, ValueError):
+    except (TypeError, ValueError):            # ragged rows, strings: NumPy's own errors
         raise InputError(f"{field_name} must be a matrix of 0/1 rows; got {value!r}") from None
     return tuple(tuple(int(x) for x in row) for row in mat)
 

@@ -12,7 +12,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-__all__ = ["InputError", "suggest", "unknown_name_error", "check_finite_array"]
+__all__ = ["InputError", "suggest", "check_finite_array", "build", "check"]
 
 
 class InputError(ValueError):
@@ -23,13 +23,6 @@ def suggest(name: str, choices: Iterable[str]) -> str:
     """Return ``"; did you mean 'x'?"`` for the closest choice, or ``""``."""
     match = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
     return f"; did you mean '{match[0]}'?" if match else ""
-
-
-def unknown_name_error(kind: str, name: str, choices: Iterable[str]) -> InputError:
-    choices = sorted(choices)
-    return InputError(
-        f"unknown {kind} '{name}'{suggest(name, choices)} (valid: {', '.join(choices)})"
-    )
 
 
 def check_finite_array(field: str, value, *, shape: tuple | None = None, ndim: int | None = None) -> np.ndarray:
