@@ -133,7 +133,8 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     ax.set_xlabel("t [s]")
     if predicted_resilience is not None:
         outage = (~up).sum(axis=1)
-        over = outage > predicted_resilience
+        settled_at = metrics.get("settle_time")
+        over = (outage > predicted_resilience) & (t >= (settled_at if settled_at is not None else np.inf))
         if over.any():
             ax.fill_between(t, -0.5, len(pairs) - 0.5, where=over, color="k", alpha=0.15, step="mid", lw=0,
                             label=f"arcs down > resilience {predicted_resilience}")
