@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from reformation.formation import scatter_add
+
 __all__ = ["MetricsAccumulator"]
 
 
@@ -68,7 +70,10 @@ class MetricsAccumulator:
         self.max_link_outage = np.zeros(B, int)
         self.first_break = np.full(B, np.nan)
         self.all_up_since = np.full(B, np.nan)
-        self.extra = np.zeros_like(adjacency, dtype=bool)[None].repeat(B, 0) if adjacency.size else np.zeros((B, 0, 0), bool)
+        # arcs of the link model that A does not contain (none for the whitelist rule; the
+        # check is on the arcs themselves, so its cost is linear in the number of links)
+        self.outside_A = adjacency[arcs[:, 0], arcs[:, 1]] == 0 if E else np.zeros(0, bool)
+        self.extra = np.zeros((B, E), bool)
         self.within_since = np.full(B, np.nan)
         self.last_error = None
         self.steps = 0
@@ -122,9 +127,7 @@ class MetricsAccumulator:
         # links (events counted against the previous step)
         link_down = np.zeros((B, self.n_links), bool)
         if up.shape[1]:
-            down_count = np.zeros((B, self.n_links), int)
-            np.add.at(down_count, (slice(None), self.link_of_arc), (~up).astype(int))
-            link_down = down_count > 0
+            link_down = scatter_add((~up)[..., None].astype(float), self.link_of_arc, self.n_links)[..., 0] > 0
         if self.prev_up is not None:
             broke = self.prev_up & ~up
             came = ~self.prev_up & up
@@ -143,10 +146,7 @@ class MetricsAccumulator:
         self.max_outage = np.where(settled_before, np.maximum(self.max_outage, outage), self.max_outage)
         self.max_link_outage = np.where(settled_before, np.maximum(self.max_link_outage, link_down.sum(axis=1)), self.max_link_outage)
         self.prev_up, self.prev_link_down = up, link_down
-        if self.extra.size:
-            admitted = np.zeros_like(self.extra)
-            admitted[:, self.arcs[:, 0], self.arcs[:, 1]] = up
-            self.extra |= admitted & (self.adjacency[None] == 0)
+        self.extra |= up & self.outside_A[None]
 
     def finalize(self, t_end, link_pairs) -> list[dict]:
         """One metrics dict per episode (plain Python types, JSON-ready)."""
@@ -200,7 +200,7 @@ class MetricsAccumulator:
                 "arcs_down_at_end": arcs_down,
                 "max_simultaneous_outage": int(self.max_outage[b]),
                 "max_simultaneous_link_outage": int(self.max_link_outage[b]),
-                "extra_links": int(self.extra[b].sum()) if self.extra.size else 0,
+                "extra_links": int(self.extra[b].sum()),
                 "formation_restored": bool(restored),
                 "recovery_time": rec,
                 "restore_time": None if np.isnan(within) else float(within),
