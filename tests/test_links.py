@@ -140,3 +140,16 @@ def test_links_never_outside_A(args):
         if h == 0.0 and dwell == 0:
             d = np.linalg.norm(pos[:, :, None] - pos[:, None], axis=-1)
             np.testing.assert_array_equal(dense, A[None] * (d <= RC))
+
+
+def test_links_down_matches_slow_reference():
+    # Fast kernel (bincount) against a per-link loop: a link is down while any arc is.
+    from reformation.topology.links import link_pairs, links_down
+
+    rng = np.random.default_rng(7)
+    arcs = np.array([[0, 1], [1, 0], [2, 0], [1, 2], [2, 1], [3, 2]])
+    pairs, link_of_arc = link_pairs(arcs)
+    up = rng.random((6, 4, len(arcs))) < 0.6
+    slow = np.stack([~up[..., link_of_arc == k].all(axis=-1) for k in range(len(pairs))], axis=-1)
+    np.testing.assert_array_equal(links_down(up, link_of_arc, len(pairs)), slow)
+    assert links_down(np.zeros((3, 0), bool), np.zeros(0, int), 0).shape == (3, 0)

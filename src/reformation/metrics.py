@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reformation.formation import scatter_add
+from reformation.topology.links import links_down
 
 __all__ = ["MetricsAccumulator"]
 
@@ -65,7 +65,6 @@ class MetricsAccumulator:
         self.transient_recoveries = np.zeros((B, E), int)
         self.link_breaks = np.zeros((B, n_links), int)
         self.link_transient_breaks = np.zeros((B, n_links), int)
-        self.prev_link_up = None
         self.max_outage = np.zeros(B, int)
         self.max_link_outage = np.zeros(B, int)
         self.first_break = np.full(B, np.nan)
@@ -125,9 +124,7 @@ class MetricsAccumulator:
         self.within_since = np.where(within, np.where(np.isnan(self.within_since), t, self.within_since), np.nan)
         self.last_error = error
         # links (events counted against the previous step)
-        link_down = np.zeros((B, self.n_links), bool)
-        if up.shape[1]:
-            link_down = scatter_add((~up)[..., None].astype(float), self.link_of_arc, self.n_links)[..., 0] > 0
+        link_down = links_down(up, self.link_of_arc, self.n_links)
         if self.prev_up is not None:
             broke = self.prev_up & ~up
             came = ~self.prev_up & up
@@ -155,7 +152,7 @@ class MetricsAccumulator:
         for b in range(len(self.min_clearance)):
             final_error = float(self.last_error[b].max()) if self.last_error is not None else 0.0
             arcs_down = int((~self.prev_up[b]).sum()) if self.prev_up is not None else 0
-            links_down = int(self.prev_link_down[b].sum()) if self.prev_up is not None else 0
+            n_links_down = int(self.prev_link_down[b].sum()) if self.prev_up is not None else 0
             broken = self.link_breaks[b] > 0
             recovered = broken & ~self.prev_link_down[b]
             first = self.first_break[b]
@@ -196,7 +193,7 @@ class MetricsAccumulator:
                 "arc_break_events": int(self.breaks[b].sum()),
                 "links_recovered": int(recovered.sum()),
                 "transient_link_breaks": int(self.link_transient_breaks[b].sum()),
-                "links_down_at_end": links_down,
+                "links_down_at_end": n_links_down,
                 "arcs_down_at_end": arcs_down,
                 "max_simultaneous_outage": int(self.max_outage[b]),
                 "max_simultaneous_link_outage": int(self.max_link_outage[b]),

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["LinkState", "arc_lengths", "init_links", "update_links", "dense_adjacency", "link_pairs"]
+__all__ = ["LinkState", "arc_lengths", "init_links", "update_links", "dense_adjacency", "link_pairs", "links_down"]
 
 
 @dataclass(frozen=True)
@@ -70,3 +70,13 @@ def link_pairs(arcs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     hi = np.maximum(arcs[:, 0], arcs[:, 1])
     pairs, arc_link = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True)
     return pairs.reshape(-1, 2), arc_link.reshape(-1)
+
+
+def links_down(up: np.ndarray, link_of_arc: np.ndarray, n_links: int) -> np.ndarray:
+    """Which links are down, ``(..., L)`` from arc states ``up`` ``(..., E)``: a link is
+    down while any of its arcs is."""
+    from reformation.formation import scatter_add
+
+    lead = up.shape[:-1]
+    flat = (~up).reshape(int(np.prod(lead)), up.shape[-1], 1).astype(float)
+    return (scatter_add(flat, link_of_arc, n_links)[..., 0] > 0).reshape(*lead, n_links)

@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from reformation.topology.links import links_down
+
 __all__ = ["save_figures", "encounter_times"]
 
 
@@ -69,9 +71,7 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     link_of_arc = traj["link_of_arc"]
     leader = int(traj["leader"])
     n = pos.shape[1]
-    link_up = np.ones((len(t), len(pairs)), bool)
-    for k in range(len(pairs)):
-        link_up[:, k] = up[:, link_of_arc == k].all(axis=1)
+    link_up = ~links_down(up, link_of_arc, len(pairs))
     written = []
 
     # snapshots
