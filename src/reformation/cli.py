@@ -74,6 +74,10 @@ def _cmd_run(args) -> int:
                  "gain_dt": s.formation.gain * s.simulation.dt,
                  "step_bound_gershgorin": _finite(step_bound_gershgorin(A)),
                  "step_bound_spectral": _finite(step_bound_spectral(A, root))}
+        if s.intruders:
+            from reformation.security import intruder_effect
+
+            extra.update(intruder_effect(s))
         metrics = save_run(result, out, extra_metrics=extra)
         if not args.no_figures:
             from reformation.viz import save_figures

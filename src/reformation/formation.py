@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["arcs_from_adjacency", "formation_velocity", "formation_error", "scatter_add"]
+__all__ = ["arcs_from_adjacency", "formation_velocity", "dense_consensus_velocity", "formation_error", "scatter_add"]
 
 
 def arcs_from_adjacency(adjacency: np.ndarray) -> np.ndarray:
@@ -46,20 +46,34 @@ def formation_velocity(
     arc_active: np.ndarray,
     *,
     gain: float,
+    received: np.ndarray | None = None,
 ) -> np.ndarray:
     """Eq. (2) over the real-time adjacency: ``u_i = eps * sum_j a'_ij (p_j - p_i - r_ij)``.
 
     ``r_ij = Delta_j - Delta_i`` (NOTES.md), so the summand is the disagreement
-    ``(p_j - Delta_j) - (p_i - Delta_i)``. Returns a velocity ``(B, N, 2)``; the
-    explicit Euler step multiplies it by ``dt``.
+    ``xi_j - xi_i`` of the formation references ``xi = p - Delta``. ``received``
+    ``(B, E, 2)``, if given, is the ``xi_j`` each arc delivered (delayed, held: see
+    ``communication.py``); by default the senders' current ones. Returns a velocity
+    ``(B, N, 2)``; the explicit Euler step multiplies it by ``dt``.
     """
     n = positions.shape[1]
     if arcs.shape[0] == 0:
         return np.zeros_like(positions)
-    shifted = positions - offsets[None]          # p_i - Delta_i
+    shifted = positions - offsets[None]          # xi_i = p_i - Delta_i
     i, j = arcs[:, 0], arcs[:, 1]
-    term = (shifted[:, j] - shifted[:, i]) * arc_active[..., None]
+    sender = shifted[:, j] if received is None else received
+    term = (sender - shifted[:, i]) * arc_active[..., None]
     return gain * scatter_add(term, i, n)
+
+
+def dense_consensus_velocity(xi_self: np.ndarray, xi_others: np.ndarray, admitted: np.ndarray, *, gain: float) -> np.ndarray:
+    """``eps * sum_k admitted_ik (xi_k - xi_i)`` over a dense admission mask.
+
+    ``xi_self`` ``(B, N, 2)``, ``xi_others`` ``(B, K, 2)``, ``admitted`` ``(B, N, K)``: the
+    extra terms an ``open`` trust policy adds (links outside A, intruders).
+    """
+    w = admitted.astype(float)
+    return gain * (np.einsum("bnk,bkd->bnd", w, xi_others) - w.sum(axis=2)[..., None] * xi_self)
 
 
 def formation_error(positions: np.ndarray, offsets: np.ndarray, leader: int) -> np.ndarray:

@@ -16,7 +16,12 @@ Definitions (all per episode of the batch):
   is down while any of its arcs is. ``links_broken``: distinct links of A broken after
   settling; ``links_recovered``: of those, the ones up at the end.
 * ``max_simultaneous_outage``: most arcs of A down at once after settling.
-* ``extra_links``: distinct arcs ever admitted to A'(k) that are not in A.
+* ``extra_links``: distinct arcs (receiver, sender) ever admitted that are not in A, agents
+  and intruders alike; ``intruder_links``: those whose sender is an intruder.
+* ``packets_lost``: arc-steps in range whose message was lost (counted apart from range
+  breaks); ``packet_loss_rate``: their share of the arc-steps in range with a transmitting
+  sender; ``max_simultaneous_loss``: most arcs in range but without a message at once
+  (lost, or silent sender).
 * ``recovery_time``: from the first break after settling to the moment every arc of A was
   up again for good; ``None`` if nothing broke or it never recovered.
 * ``formation_restored``: final max error <= ``restore_tolerance`` and no arc down at the end.
@@ -73,6 +78,11 @@ class MetricsAccumulator:
         # check is on the arcs themselves, so its cost is linear in the number of links)
         self.outside_A = adjacency[arcs[:, 0], arcs[:, 1]] == 0 if E else np.zeros(0, bool)
         self.extra = np.zeros((B, E), bool)
+        self.extra_dense = None
+        self.n_agents = N
+        self.packets_lost = np.zeros(B, int)
+        self.packets_sent = np.zeros(B, int)
+        self.max_loss = np.zeros(B, int)
         self.within_since = np.full(B, np.nan)
         self.last_error = None
         self.steps = 0
@@ -81,9 +91,17 @@ class MetricsAccumulator:
     def settled(self) -> np.ndarray:
         return ~np.isnan(self.settle_time)
 
-    def update(self, t, positions, obstacles, up, u_obs, velocity, error):
+    def update(self, t, positions, obstacles, up, u_obs, velocity, error, *, lost=None, silent=None,
+               admitted_extra=None):
         """``positions`` (B,N,2), ``obstacles`` (B,M,2), ``up`` (B,E), ``u_obs``/``velocity``
-        (B,N,2), ``error`` (B,N): the state at time ``t`` and the command applied from it."""
+        (B,N,2), ``error`` (B,N): the state at time ``t`` and the command applied from it;
+        ``lost``/``silent`` (B,E) and ``admitted_extra`` (B,N,N+I) from communication."""
+        if lost is not None:
+            self.packets_lost += lost.sum(axis=1)
+            self.packets_sent += (up & ~silent).sum(axis=1)
+            self.max_loss = np.maximum(self.max_loss, (lost | silent).sum(axis=1))
+        if admitted_extra is not None:
+            self.extra_dense = admitted_extra if self.extra_dense is None else self.extra_dense | admitted_extra
         B, N = error.shape
         self.steps += 1
         # clearance and collisions
@@ -197,7 +215,11 @@ class MetricsAccumulator:
                 "arcs_down_at_end": arcs_down,
                 "max_simultaneous_outage": int(self.max_outage[b]),
                 "max_simultaneous_link_outage": int(self.max_link_outage[b]),
-                "extra_links": int(self.extra[b].sum()),
+                "extra_links": int(self.extra[b].sum()) + (int(self.extra_dense[b].sum()) if self.extra_dense is not None else 0),
+                "intruder_links": int(self.extra_dense[b, :, self.n_agents:].sum()) if self.extra_dense is not None else 0,
+                "packets_lost": int(self.packets_lost[b]),
+                "packet_loss_rate": float(self.packets_lost[b] / self.packets_sent[b]) if self.packets_sent[b] else 0.0,
+                "max_simultaneous_loss": int(self.max_loss[b]),
                 "formation_restored": bool(restored),
                 "recovery_time": rec,
                 "restore_time": None if np.isnan(within) else float(within),

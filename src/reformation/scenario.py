@@ -128,6 +128,8 @@ class TopologyConfig:
     comm_range: float = _f(3.0, _POS, "R_c of eq. (11), m")
     hysteresis: float = _f(0.0, _NONNEG, "restore only at or below R_c - h, m")
     dwell_time: float = _f(0.0, _NONNEG, "a link must stay restorable this long, s")
+    trust: str = _f("whitelist", one_of("whitelist", "open"),
+                    "whitelist: only arcs of A, eq. (11); open: any agent within R_c (insecure)")
 
 
 @dataclass(frozen=True)
@@ -155,6 +157,38 @@ class ObstacleConfig:
         }
 
 
+_PROB = number(ge=0, le=1)
+
+
+@dataclass(frozen=True)
+class FaultsConfig:
+    """Communication and sensor faults, drawn from ``simulation.seed``."""
+
+    loss_model: str = _f("none", one_of("none", "bernoulli", "gilbert_elliott"), "packet loss per arc per step")
+    loss_probability: float = _f(0.0, _PROB, "bernoulli: P(lost)")
+    good_to_bad: float = _f(0.0, _PROB, "gilbert_elliott: P(good -> bad) per step")
+    bad_to_good: float = _f(1.0, _PROB, "gilbert_elliott: P(bad -> good) per step")
+    loss_good: float = _f(0.0, _PROB, "gilbert_elliott: P(lost) in the good state")
+    loss_bad: float = _f(1.0, _PROB, "gilbert_elliott: P(lost) in the bad state")
+    on_loss: str = _f("drop", one_of("drop", "hold"), "a lost message drops the term, or holds the last received value")
+    delay_steps: int = _f(0, number(ge=0, integer=True), "messages arrive this many steps late")
+    missed_sample_probability: float = _f(0.0, number(ge=0, lt=1), "P(a sensor sample is missed)")
+
+
+@dataclass(frozen=True)
+class FailureConfig:
+    agent: int = _f(1, number(ge=1, integer=True), "agent, numbered from 1")
+    time: float = _f(0.0, _NONNEG, "from this time on, s")
+    mode: str = _f("stop_moving", one_of("stop_moving", "stop_transmitting"))
+
+
+@dataclass(frozen=True)
+class IntruderConfig(ObstacleConfig):
+    """An agent outside A that broadcasts a forged formation reference ``p + forged_offset``."""
+
+    forged_offset: tuple = _f((0.0, 0.0), vector2, "added to its true position in what it broadcasts, m")
+
+
 @dataclass(frozen=True)
 class MetricsConfig:
     settle_tolerance: float = _f(0.05, _POS, "formation first settled: max error below this, m")
@@ -174,6 +208,9 @@ class Scenario:
     topology: TopologyConfig = field(default_factory=TopologyConfig)
     obstacles: tuple = ()
     metrics: MetricsConfig = field(default_factory=MetricsConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
+    failures: tuple = ()
+    intruders: tuple = ()
 
     def replace(self, **changes) -> "Scenario":
         """A copy with top-level fields replaced, validated again."""
@@ -183,9 +220,10 @@ class Scenario:
 _SECTIONS = {
     "simulation": SimulationConfig, "agents": AgentsConfig, "formation": FormationConfig,
     "leader": LeaderConfig, "sensing": SensingConfig, "topology": TopologyConfig,
-    "metrics": MetricsConfig,
+    "metrics": MetricsConfig, "faults": FaultsConfig,
 }
-_TOP_KEYS = ("name", "description", *_SECTIONS, "avoidance", "obstacles")
+_LISTS = {"obstacles": ObstacleConfig, "failures": FailureConfig, "intruders": IntruderConfig}
+_TOP_KEYS = ("name", "description", *_SECTIONS, "avoidance", *_LISTS)
 
 
 def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
@@ -206,14 +244,16 @@ def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
     law = make_law(law_name, av)                  # unknown name -> suggestion; validates parameters
     if dataclasses.is_dataclass(law):             # keep every parameter, defaults resolved
         av = {f.name: _plain(getattr(law, f.name)) for f in dataclasses.fields(law)}
-    obstacles_raw = raw.get("obstacles", [])
-    if not isinstance(obstacles_raw, list):
-        raise InputError(f"obstacles must be an array of tables ([[obstacles]]); got {obstacles_raw!r}")
-    obstacles = tuple(build(ObstacleConfig, o, f"obstacles[{k}]") for k, o in enumerate(obstacles_raw))
+    lists = {}
+    for key, cls in _LISTS.items():
+        items = raw.get(key, [])
+        if not isinstance(items, list):
+            raise InputError(f"{key} must be an array of tables ([[{key}]]); got {items!r}")
+        lists[key] = tuple(build(cls, o, f"{key}[{k}]") for k, o in enumerate(items))
     name = text("name", raw.get("name", "unnamed"))
     description = text("description", raw.get("description", ""))
     scenario = Scenario(name=name, description=description, avoidance=AvoidanceConfig(law_name, av),
-                        obstacles=obstacles, **sections)
+                        **lists, **sections)
     return validate(scenario)
 
 
@@ -221,8 +261,9 @@ def validate(s: Scenario) -> Scenario:
     """Field rules again (for objects built in Python) and every cross-field constraint."""
     for name in _SECTIONS:
         check(getattr(s, name), name)
-    for k, o in enumerate(s.obstacles):
-        check(o, f"obstacles[{k}]")
+    for key in _LISTS:
+        for k, o in enumerate(getattr(s, key)):
+            check(o, f"{key}[{k}]")
     law = s.avoidance.build()
     n = s.agents.count
     if n == 0:
@@ -249,11 +290,15 @@ def validate(s: Scenario) -> Scenario:
     if s.simulation.steps < 1:
         raise InputError(f"simulation.duration must be at least one step dt; got {s.simulation.duration}")
     _check_leader(s)
-    for k, o in enumerate(s.obstacles):
-        if o.motion == "waypoints" and not o.waypoints:
-            raise InputError(f"obstacles[{k}].waypoints must list at least one point for motion 'waypoints'; got {o.waypoints!r}")
-        if o.motion == "waypoints" and o.speed <= 0:
-            raise InputError(f"obstacles[{k}].speed must be > 0 for motion 'waypoints'; got {o.speed}")
+    for key in ("obstacles", "intruders"):
+        for k, o in enumerate(getattr(s, key)):
+            if o.motion == "waypoints" and not o.waypoints:
+                raise InputError(f"{key}[{k}].waypoints must list at least one point for motion 'waypoints'; got {o.waypoints!r}")
+            if o.motion == "waypoints" and o.speed <= 0:
+                raise InputError(f"{key}[{k}].speed must be > 0 for motion 'waypoints'; got {o.speed}")
+    for k, f in enumerate(s.failures):
+        if f.agent > n:
+            raise InputError(f"failures[{k}].agent must be between 1 and {n}; got {f.agent}")
     _check_stability(s)
     return s
 
@@ -402,7 +447,9 @@ def scenario_to_dict(s: Scenario) -> dict:
     law = s.avoidance.build()
     params = {f.name: _plain(getattr(law, f.name)) for f in dataclasses.fields(law)} if dataclasses.is_dataclass(law) else {}
     raw["avoidance"] = {"law": s.avoidance.law, **params}
-    raw["obstacles"] = [table(o) for o in s.obstacles]
+    for key in _LISTS:
+        if getattr(s, key):
+            raw[key] = [table(o) for o in getattr(s, key)]
     return raw
 
 

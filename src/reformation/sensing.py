@@ -4,6 +4,7 @@ Each agent scans every ``t_s`` seconds and sees the obstacles within the detecti
 radius ``R``. An obstacle's velocity is the finite difference of two consecutive
 samples taken while it was in range, ``V_o(t2) = (P_o(t2) - P_o(t1)) / t_s`` (eq. 3).
 Until two such samples exist the agent does not avoid that obstacle (NOTES.md).
+A sample may be missed (a sensor fault): the pair's state is then left as it was.
 Between samples the agent predicts the obstacle's position with the estimated velocity.
 ``oracle`` mode gives the true position and velocity of every obstacle in range.
 
@@ -13,7 +14,7 @@ State shapes (``B`` batch, ``N`` agents, ``M`` obstacles):
 field         shape          meaning
 ============  =============  ================================================
 sample_pos    (B, N, M, 2)   last sampled obstacle position (with noise)
-sample_time   float          time of the last sampling instant
+sample_time   (B, N, M)      time of the pair's last sample
 velocity      (B, N, M, 2)   velocity estimate, eq. (3)
 count         (B, N, M) int  consecutive in-range samples, capped at 2
 ============  =============  ================================================
@@ -31,7 +32,7 @@ __all__ = ["SensingState", "Perception", "init_sensing", "sample", "perceive", "
 @dataclass(frozen=True)
 class SensingState:
     sample_pos: np.ndarray
-    sample_time: float
+    sample_time: np.ndarray
     velocity: np.ndarray
     count: np.ndarray
 
@@ -53,7 +54,7 @@ def init_sensing(batch: int, n_agents: int, n_obstacles: int) -> SensingState:
     shape = (batch, n_agents, n_obstacles)
     return SensingState(
         sample_pos=np.zeros(shape + (2,)),
-        sample_time=0.0,
+        sample_time=np.zeros(shape),
         velocity=np.zeros(shape + (2,)),
         count=np.zeros(shape, dtype=np.int8),
     )
@@ -68,28 +69,34 @@ def sample(
     detection_radius: float,
     noise_std: float,
     rng: np.random.Generator | None,
+    missed_probability: float = 0.0,
 ) -> SensingState:
     """One sampling instant: measure the obstacles in range and update eq. (3)."""
     measured = np.broadcast_to(obstacle_pos[:, None], state.sample_pos.shape)
     if noise_std > 0:
         measured = measured + rng.normal(0.0, noise_std, size=measured.shape)
     in_range = np.linalg.norm(obstacle_pos[:, None] - agent_pos[:, :, None], axis=-1) <= detection_radius
-    dt = t - state.sample_time
-    have_prev = (state.count >= 1) & in_range
-    if dt > 0:
-        fresh = (measured - state.sample_pos) / dt                           # eq. (3)
-        velocity = np.where(have_prev[..., None], fresh, state.velocity)
+    seen = in_range
+    if missed_probability > 0:
+        missed = rng.random(in_range.shape) < missed_probability
+        seen = in_range & ~missed
     else:
-        velocity = state.velocity
-    count = np.where(in_range, np.minimum(state.count + 1, 2), 0).astype(np.int8)
-    sample_pos = np.where(in_range[..., None], measured, state.sample_pos)
-    return SensingState(sample_pos=sample_pos, sample_time=t, velocity=velocity, count=count)
+        missed = np.zeros(in_range.shape, bool)
+    elapsed = t - state.sample_time
+    have_prev = (state.count >= 1) & seen & (elapsed > 0)
+    fresh = np.divide(measured - state.sample_pos, elapsed[..., None], out=np.zeros(measured.shape),
+                      where=have_prev[..., None])                            # eq. (3)
+    velocity = np.where(have_prev[..., None], fresh, state.velocity)
+    count = np.where(seen, np.minimum(state.count + 1, 2), np.where(in_range & missed, state.count, 0)).astype(np.int8)
+    sample_pos = np.where(seen[..., None], measured, state.sample_pos)
+    sample_time = np.where(seen, t, state.sample_time)
+    return SensingState(sample_pos=sample_pos, sample_time=sample_time, velocity=velocity, count=count)
 
 
 def perceive(state: SensingState, t: float) -> Perception:
     """Estimated obstacles between samples: last sample advanced by the velocity estimate."""
     known = state.count >= 2
-    position = state.sample_pos + state.velocity * (t - state.sample_time)
+    position = state.sample_pos + state.velocity * (t - state.sample_time)[..., None]
     return Perception(position=position, velocity=state.velocity, known=known)
 
 

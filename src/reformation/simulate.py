@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reformation import sensing as sensing_mod
-from reformation.formation import arcs_from_adjacency, formation_error, formation_velocity
+from reformation.communication import CommState, deliver, init_comm
+from reformation.formation import arcs_from_adjacency, dense_consensus_velocity, formation_error, formation_velocity
 from reformation.metrics import MetricsAccumulator
 from reformation.scenario import Scenario, validate
 from reformation.topology.links import LinkState, init_links, link_pairs, update_links
@@ -43,6 +44,11 @@ class Model:
     dwell_steps: int
     link_pairs: np.ndarray        # (L, 2)
     link_of_arc: np.ndarray       # (E,)
+    intruders: Tracks             # I tracks
+    forged_offset: np.ndarray     # (I, 2)
+    in_A: np.ndarray              # (N, N + I) bool: receiver i admits sender k under the whitelist
+    stop_moving_time: np.ndarray  # (N,) inf where the agent never fails
+    stop_transmitting_time: np.ndarray  # (N,)
 
 
 @dataclass(frozen=True)
@@ -51,6 +57,7 @@ class SimState:
     positions: np.ndarray         # (B, N, 2)
     links: LinkState
     sensing: sensing_mod.SensingState
+    comm: CommState
 
 
 @dataclass(frozen=True)
@@ -63,6 +70,9 @@ class StepInfo:
     u_obs: np.ndarray             # (B, N, 2)
     velocity: np.ndarray          # (B, N, 2)
     perception: sensing_mod.Perception
+    lost: np.ndarray              # (B, E) in range but the packet was lost
+    silent: np.ndarray            # (B, E) in range but the sender had stopped transmitting
+    admitted_extra: np.ndarray | None   # (B, N, N + I) senders admitted outside A, if checked
 
 
 def _leader_track(s: Scenario, batch: int) -> Tracks:
@@ -84,6 +94,12 @@ def build_model(scenario: Scenario, batch: int = 1) -> Model:
     s = validate(scenario)
     arcs = arcs_from_adjacency(s.formation.matrix)
     pairs, link_of_arc = link_pairs(arcs)
+    n = s.agents.count
+    in_A = np.zeros((n, n + len(s.intruders)), bool)
+    in_A[:, :n] = s.formation.matrix.astype(bool)
+    fail = {mode: np.full(n, np.inf) for mode in ("stop_moving", "stop_transmitting")}
+    for f in s.failures:
+        fail[f.mode][f.agent - 1] = min(fail[f.mode][f.agent - 1], f.time)
     return Model(
         scenario=s, arcs=arcs, offsets=np.asarray(s.agents.offsets, float), leader=s.agents.leader_index,
         obstacles=make_tracks([o.track() for o in s.obstacles], batch), leader_track=_leader_track(s, batch),
@@ -91,6 +107,9 @@ def build_model(scenario: Scenario, batch: int = 1) -> Model:
         sample_every=int(round(s.sensing.sampling_period / s.simulation.dt)),
         dwell_steps=int(np.ceil(s.topology.dwell_time / s.simulation.dt - 1e-9)),
         link_pairs=pairs, link_of_arc=link_of_arc,
+        intruders=make_tracks([o.track() for o in s.intruders], batch),
+        forged_offset=np.asarray([o.forged_offset for o in s.intruders], float).reshape(-1, 2),
+        in_A=in_A, stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
     )
 
 
@@ -103,6 +122,8 @@ def initial_state(model: Model, positions: np.ndarray | None = None) -> SimState
         k=0, positions=positions,
         links=init_links(positions, model.arcs, comm_range=model.scenario.topology.comm_range),
         sensing=sensing_mod.init_sensing(B, N, model.obstacles.count),
+        comm=init_comm(positions - model.offsets[None], model.arcs.shape[0],
+                       delay_steps=model.scenario.faults.delay_steps),
     )
 
 
@@ -120,9 +141,20 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
     else:
         if state.k % model.sample_every == 0:
             sens = sensing_mod.sample(sens, p, obs_pos, t, detection_radius=s.sensing.detection_radius,
-                                      noise_std=s.sensing.noise_std, rng=rng)
+                                      noise_std=s.sensing.noise_std, rng=rng,
+                                      missed_probability=s.faults.missed_sample_probability)
         perception = sensing_mod.perceive(sens, t)
-    nominal = formation_velocity(p, model.offsets, model.arcs, links.up, gain=s.formation.gain)
+    xi = p - model.offsets[None]
+    transmitting = np.broadcast_to(t < model.stop_transmitting_time, p.shape[:2])
+    comm, delivery = deliver(state.comm, xi, links.up, transmitting, model.arcs, s.faults, rng)
+    nominal = formation_velocity(p, model.offsets, model.arcs, delivery.active, gain=s.formation.gain,
+                                 received=delivery.value)
+    admitted_extra = None
+    if model.intruders.count or s.topology.trust == "open":
+        admitted_extra = _admit_extra(model, p, xi, transmitting, t)
+        if admitted_extra.any():
+            nominal = nominal + dense_consensus_velocity(
+                xi, np.concatenate([xi, _forged(model, t)], axis=1), admitted_extra, gain=s.formation.gain)
     ref_pos, ref_vel = evaluate(model.leader_track, t)                  # (B, 1, 2)
     drive = ref_vel[:, 0] + s.leader.tracking_gain * (ref_pos[:, 0] - p[:, model.leader])
     if s.formation.feedforward:
@@ -132,10 +164,34 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
         nominal[:, model.leader] += drive
     u_obs = model.law(p, nominal, perception)
     velocity = nominal + u_obs
-    nxt = SimState(k=state.k + 1, positions=p + model.dt * velocity, links=links, sensing=sens)
+    velocity = np.where((t >= model.stop_moving_time)[None, :, None], 0.0, velocity)
+    nxt = SimState(k=state.k + 1, positions=p + model.dt * velocity, links=links, sensing=sens, comm=comm)
     info = StepInfo(t=t, obstacle_pos=obs_pos, obstacle_vel=obs_vel, up=links.up, nominal=nominal,
-                    u_obs=u_obs, velocity=velocity, perception=perception)
+                    u_obs=u_obs, velocity=velocity, perception=perception, lost=delivery.lost,
+                    silent=delivery.silent, admitted_extra=admitted_extra)
     return nxt, info
+
+
+def _forged(model: Model, t: float) -> np.ndarray:
+    """What the intruders broadcast: their position plus the forged offset, ``(B, I, 2)``."""
+    pos, _ = evaluate(model.intruders, t)
+    return pos + model.forged_offset[None]
+
+
+def _admit_extra(model: Model, p: np.ndarray, xi: np.ndarray, transmitting: np.ndarray, t: float) -> np.ndarray:
+    """Senders each agent admits outside A: none under ``whitelist`` (eq. 11), any
+    transmitting sender within R_c under ``open``. ``(B, N, N + I)``; dense in N."""
+    s = model.scenario
+    intr, _ = evaluate(model.intruders, t)
+    senders = np.concatenate([p, intr], axis=1)
+    n = p.shape[1]
+    in_range = np.linalg.norm(p[:, :, None] - senders[:, None], axis=-1) <= s.topology.comm_range
+    in_range[:, np.arange(n), np.arange(n)] = False
+    sending = np.concatenate([transmitting, np.ones((p.shape[0], senders.shape[1] - n), bool)], axis=1)
+    admitted = in_range & sending[:, None, :]
+    if s.topology.trust == "whitelist":
+        admitted &= model.in_A[None]
+    return admitted & ~model.in_A[None]
 
 
 @dataclass
@@ -182,7 +238,8 @@ def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarra
     for k in iterator:
         nxt, info = step(state, model, rng)
         error = formation_error(state.positions, model.offsets, model.leader)
-        acc.update(info.t, state.positions, info.obstacle_pos, info.up, info.u_obs, info.velocity, error)
+        acc.update(info.t, state.positions, info.obstacle_pos, info.up, info.u_obs, info.velocity, error,
+                   lost=info.lost, silent=info.silent, admitted_extra=info.admitted_extra)
         if record and (k % every == 0 or k == steps):
             rec["t"].append(info.t)
             rec["positions"].append(state.positions)
