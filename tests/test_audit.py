@@ -235,7 +235,7 @@ def test_audit_table_and_law_specs():
         (lambda: approach_audit("paper", samples=0), "samples must be a positive integer"),
         (lambda: approach_audit("paper", dt=0.0), "dt must be > 0"),
         (lambda: approach_audit("paper", detection_radius=-1.0), "detection_radius must be > 0"),
-        (lambda: approach_audit("papr"), "avoidance.law must be one of corrected, none, paper; got 'papr'"),
+        (lambda: approach_audit("papr"), r"avoidance.law must be one of .*; got 'papr'; did you mean 'paper'"),
         (lambda: approach_audit("paper:cross_sign"), "law parameter must be key=value"),
         (lambda: approach_audit("paper:cross_sign=sideways"), "cross_sign must be one of"),
         (lambda: approach_audit(42), "law must be"),
