@@ -120,3 +120,22 @@ def test_time_averaged_formation_error_by_hand():
     mean_max = np.sqrt(5) * (1 - 0.95 ** 21) / (1 - 0.95) / 21
     assert m["mean_formation_error_max"] == pytest.approx(mean_max, rel=1e-12)
     assert m["mean_formation_error_rms"] == pytest.approx(mean_max / np.sqrt(2), rel=1e-12)
+
+
+def test_cbf_infeasibility_is_counted_in_the_metrics():
+    # Two obstacles pinch a parked agent from both sides at 1 m/s. With gamma = 1,
+    # D_s = 0.5 at distance 1: h = 0.75, and the barrier constraints read
+    # v_x >= 1 - h/2 = 0.625 (left) and v_x <= -0.625 (right): no safe command exists.
+    raw = {
+        "simulation": {"dt": 0.05, "duration": 0.5},
+        "agents": {"positions": [[0.0, 0.0]], "offsets": [[0.0, 0.0]], "leader": 1},
+        "formation": {"adjacency": [[0]]},
+        "sensing": {"mode": "oracle", "detection_radius": 1.5},
+        "avoidance": {"law": "cbf", "safety_distance": 0.5, "gamma": 1.0},
+        "obstacles": [{"motion": "linear", "position": [-1.0, 0.0], "velocity": [1.0, 0.0]},
+                      {"motion": "linear", "position": [1.0, 0.0], "velocity": [-1.0, 0.0]}],
+    }
+    m = simulate(parse_scenario(raw), record=False).metrics
+    assert m["infeasible_steps"][0] >= 1
+    free = {**raw, "obstacles": raw["obstacles"][:1]}
+    assert simulate(parse_scenario(free), record=False).metrics["infeasible_steps"] == [0]

@@ -16,6 +16,8 @@ Definitions (all per episode of the batch):
   is down while any of its arcs is. ``links_broken``: distinct links of A broken after
   settling; ``links_recovered``: of those, the ones up at the end.
 * ``max_simultaneous_outage``: most arcs of A down at once after settling.
+* ``infeasible_steps``: per agent, steps where the law reported no safe command (the
+  barrier QP or the ORCA LP infeasible); never silently dropped.
 * ``extra_links``: distinct arcs (receiver, sender) ever admitted that are not in A, agents
   and intruders alike; ``intruder_links``: those whose sender is an intruder.
 * ``packets_lost``: arc-steps in range whose message was lost (counted apart from range
@@ -83,6 +85,7 @@ class MetricsAccumulator:
         self.packets_lost = np.zeros(B, int)
         self.packets_sent = np.zeros(B, int)
         self.max_loss = np.zeros(B, int)
+        self.infeasible_steps = np.zeros((B, N), int)
         self.within_since = np.full(B, np.nan)
         self.last_error = None
         self.steps = 0
@@ -92,7 +95,7 @@ class MetricsAccumulator:
         return ~np.isnan(self.settle_time)
 
     def update(self, t, positions, obstacles, up, u_obs, velocity, error, *, lost=None, silent=None,
-               admitted_extra=None):
+               admitted_extra=None, infeasible=None):
         """``positions`` (B,N,2), ``obstacles`` (B,M,2), ``up`` (B,E), ``u_obs``/``velocity``
         (B,N,2), ``error`` (B,N): the state at time ``t`` and the command applied from it;
         ``lost``/``silent`` (B,E) and ``admitted_extra`` (B,N,N+I) from communication."""
@@ -100,6 +103,8 @@ class MetricsAccumulator:
             self.packets_lost += lost.sum(axis=1)
             self.packets_sent += (up & ~silent).sum(axis=1)
             self.max_loss = np.maximum(self.max_loss, (lost | silent).sum(axis=1))
+        if infeasible is not None:
+            self.infeasible_steps += infeasible
         if admitted_extra is not None:
             self.extra_dense = admitted_extra if self.extra_dense is None else self.extra_dense | admitted_extra
         B, N = error.shape
@@ -220,6 +225,7 @@ class MetricsAccumulator:
                 "packets_lost": int(self.packets_lost[b]),
                 "packet_loss_rate": float(self.packets_lost[b] / self.packets_sent[b]) if self.packets_sent[b] else 0.0,
                 "max_simultaneous_loss": int(self.max_loss[b]),
+                "infeasible_steps": [int(x) for x in self.infeasible_steps[b]],
                 "formation_restored": bool(restored),
                 "recovery_time": rec,
                 "restore_time": None if np.isnan(within) else float(within),

@@ -73,6 +73,7 @@ class StepInfo:
     lost: np.ndarray              # (B, E) in range but the packet was lost
     silent: np.ndarray            # (B, E) in range but the sender had stopped transmitting
     admitted_extra: np.ndarray | None   # (B, N, N + I) senders admitted outside A, if checked
+    infeasible: np.ndarray | None = None  # (B, N) the law could not find a safe command
 
 
 def _leader_track(s: Scenario, batch: int) -> Tracks:
@@ -162,13 +163,16 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
         nominal[:, model.leader] += drive - ref_vel[:, 0]
     else:
         nominal[:, model.leader] += drive
-    u_obs = model.law(p, nominal, perception)
+    if hasattr(model.law, "push_with_status"):
+        u_obs, infeasible = model.law.push_with_status(p, nominal, perception)
+    else:
+        u_obs, infeasible = model.law(p, nominal, perception), None
     velocity = nominal + u_obs
     velocity = np.where((t >= model.stop_moving_time)[None, :, None], 0.0, velocity)
     nxt = SimState(k=state.k + 1, positions=p + model.dt * velocity, links=links, sensing=sens, comm=comm)
     info = StepInfo(t=t, obstacle_pos=obs_pos, obstacle_vel=obs_vel, up=links.up, nominal=nominal,
                     u_obs=u_obs, velocity=velocity, perception=perception, lost=delivery.lost,
-                    silent=delivery.silent, admitted_extra=admitted_extra)
+                    silent=delivery.silent, admitted_extra=admitted_extra, infeasible=infeasible)
     return nxt, info
 
 
@@ -239,7 +243,8 @@ def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarra
         nxt, info = step(state, model, rng)
         error = formation_error(state.positions, model.offsets, model.leader)
         acc.update(info.t, state.positions, info.obstacle_pos, info.up, info.u_obs, info.velocity, error,
-                   lost=info.lost, silent=info.silent, admitted_extra=info.admitted_extra)
+                   lost=info.lost, silent=info.silent, admitted_extra=info.admitted_extra,
+                   infeasible=info.infeasible)
         if record and (k % every == 0 or k == steps):
             rec["t"].append(info.t)
             rec["positions"].append(state.positions)

@@ -10,6 +10,11 @@ with ``agent_pos`` and ``nominal_vel`` ``(B, N, 2)``, ``perception`` a
 pre-avoidance velocity (formation term plus leader drive), so the relative velocity
 ``V = v_i - v_o`` does not chatter with the push (NOTES.md).
 
+A law that can fail to find a safe command (a QP or LP that is infeasible) also defines
+``push_with_status(agent_pos, nominal_vel, perception) -> (u_obs, infeasible)`` with
+``infeasible`` ``(B, N)`` bool; the simulator counts those agent-steps in the metrics
+(``infeasible_steps``) instead of letting them pass unnoticed.
+
 Register a new law with :func:`register`; every registered law must pass
 :func:`reformation.avoidance.checker.check_law`.
 """
@@ -61,3 +66,4 @@ def switch_law(table: dict, name: str) -> dict:
 
 
 from reformation.avoidance import sign_laws as _sign_laws  # noqa: E402,F401  (registers paper, corrected, none)
+from reformation.avoidance import apf as _apf, cbf as _cbf, orca as _orca  # noqa: E402,F401  (registers apf, cbf, orca)
