@@ -46,6 +46,8 @@ __all__ = [
     "audit_table",
     "resolve_law",
     "law_label",
+    "parse_law_spec",
+    "closed_loop_audit",
 ]
 
 #: Changes of ``d_m`` (in metres, finite step) or rates (m/s, closed form) at or below this
@@ -522,3 +524,215 @@ def audit_table(laws: list, **kw) -> list[dict]:
         :meth:`AuditResult.as_row` of each law, in order, JSON-serialisable.
     """
     return [approach_audit(law, **kw).as_row() for law in laws]
+
+
+# ---------------------------------------------------------------------------------------
+# Closed loop
+# ---------------------------------------------------------------------------------------
+
+
+def parse_law_spec(law) -> tuple[str, dict]:
+    """Split a law spec into its registered name and parameter table.
+
+    Parameters
+    ----------
+    law : str, tuple or object
+        ``"name"``, ``"name:key=value,..."`` (values as in :func:`resolve_law`), a
+        ``(name, params)`` pair, or a registered law instance (a dataclass: its fields).
+
+    Returns
+    -------
+    (str, dict)
+
+    Raises
+    ------
+    InputError
+        For a malformed ``key=value`` item or an object that is none of these.
+
+    Examples
+    --------
+    >>> parse_law_spec("paper:cross_sign=textbook,gain=0.4")
+    ('paper', {'cross_sign': 'textbook', 'gain': 0.4})
+    """
+    if isinstance(law, tuple) and len(law) == 2 and isinstance(law[0], str):
+        return law[0], dict(law[1] or {})
+    if isinstance(law, str):
+        name, _, rest = law.partition(":")
+        params = {}
+        for item in filter(None, (s.strip() for s in rest.split(","))):
+            key, eq, value = item.partition("=")
+            if not eq or not key.strip():
+                raise InputError(f"law parameter must be key=value; got {item!r} in {law!r}")
+            params[key.strip()] = _parse_value(value)
+        return name.strip(), params
+    name = getattr(law, "name", None)
+    if isinstance(name, str) and callable(law):
+        params = {f.name: getattr(law, f.name) for f in dataclasses.fields(law)} if dataclasses.is_dataclass(law) else {}
+        return name, params
+    raise InputError(f"law must be a name, 'name:key=value,...', (name, params) or a registered law; got {law!r}")
+
+
+def _encounter_geometry(n: int, rng: np.random.Generator, *, detection_radius: float, max_miss: float,
+                        min_relative_speed: float):
+    """``n`` encounters: obstacle velocity, signed miss distance and start range (agent velocity apart)."""
+    agent_speed = rng.uniform(0.1, 0.3)
+    heading = rng.uniform(0.0, 2.0 * np.pi)
+    v_a = agent_speed * np.array([np.cos(heading), np.sin(heading)])
+    v_o = np.zeros((n, 2))
+    todo = np.ones(n, bool)
+    while todo.any():                                      # reject near-zero relative speed
+        k = int(todo.sum())
+        speed = rng.uniform(0.0, 0.3, k)
+        psi = rng.uniform(0.0, 2.0 * np.pi, k)
+        v_o[todo] = speed[:, None] * np.stack([np.cos(psi), np.sin(psi)], axis=1)
+        todo = np.linalg.norm(v_a - v_o, axis=1) < min_relative_speed
+    miss = rng.uniform(-max_miss, max_miss, n)
+    start = detection_radius + rng.uniform(0.2, 0.6, n)   # outside R at t = 0; random phase to the samples
+    return v_a, v_o, miss, start
+
+
+def closed_loop_audit(
+    laws,
+    *,
+    encounters: int = 200,
+    seed: int = 0,
+    dt: float = 0.02,
+    sensing: str = "oracle",
+    max_miss: float = 0.6,
+    collision_radius: float = 0.2,
+    detection_radius: float = 1.0,
+    chunk: int = 50,
+) -> list[dict]:
+    """Closed-loop audit: one agent with a constant preferred velocity meets one moving obstacle.
+
+    Where :func:`approach_audit` asks whether one push increases ``d_m``, this runs the
+    whole encounter through :func:`reformation.simulate.simulate` and asks whether the
+    agent ends up closer than ``collision_radius`` to the obstacle.
+
+    Each encounter: the agent is a lone leader whose nominal velocity is its reference
+    velocity ``v_a`` (``leader.tracking_gain = 0``: a constant preferred velocity, not
+    pulled back to a path); the obstacle moves linearly with ``v_o`` so that, without
+    avoidance, the closest approach is a signed miss distance ``m`` uniform in
+    ``+-max_miss``, reached after the relative distance has closed from
+    ``R + U(0.2, 0.6)`` m. ``|v_a|`` is uniform in 0.1-0.3 m/s with a uniform heading,
+    ``|v_o|`` uniform in 0-0.3 m/s with a uniform direction, ``|v_a - v_o| >= 0.1`` m/s.
+    The run lasts until the relative distance has opened to ``R + 0.5`` m again.
+    Geometry is drawn once from ``numpy.random.default_rng(seed)``, so all laws meet the
+    same encounters (a paired comparison).
+
+    Vectorised over the simulator's batch axis: encounters are run ``chunk`` at a time
+    in one :func:`simulate` call, episode ``b`` placed in its own cell 1 km apart with
+    its own obstacle (``M = chunk`` obstacles, each out of every other episode's
+    detection range), so one call covers ``chunk`` different obstacle velocities. The
+    agents of a chunk share ``v_a`` (the reference is per scenario); each chunk draws its
+    own. A run raises ``RuntimeError`` if an agent drifted far enough from its cell to see
+    another episode's obstacle (it does not happen with bounded pushes).
+
+    Parameters
+    ----------
+    laws : sequence
+        Items accepted by :func:`parse_law_spec`, e.g. ``["none", "paper", "corrected"]``.
+    encounters : int, optional
+        Number of encounters (>= 1).
+    seed : int, optional
+        Seed of the geometry.
+    dt : float, optional
+        Euler step, s. The sampling period is the multiple of ``dt`` nearest to 0.1 s.
+    sensing : {"oracle", "estimate"}, optional
+        ``oracle`` (default): true obstacle position and velocity within ``R``, which
+        isolates the law from eq. (3); ``estimate``: eq. (3).
+    max_miss : float, optional
+        Largest nominal miss distance, m.
+    collision_radius : float, optional
+        Distance counted as a collision, m.
+    detection_radius : float, optional
+        ``R``, m; must exceed the law's protection radius.
+    chunk : int, optional
+        Encounters per :func:`simulate` call.
+
+    Returns
+    -------
+    list of dict
+        Per law: ``law`` (its spec), ``encounters``, ``collided`` (encounters whose minimum
+        distance fell below ``collision_radius``), ``share_collided``,
+        ``mean_min_clearance``, ``min_min_clearance``, ``nominal_collided`` (encounters with
+        ``|m| < collision_radius``, what no avoidance gives up to discretisation), and the
+        settings ``seed``, ``dt``, ``sensing``, ``collision_radius``.
+
+    Examples
+    --------
+    >>> rows = closed_loop_audit(["none"], encounters=10)
+    >>> rows[0]["collided"] == rows[0]["nominal_collided"]
+    True
+    """
+    from reformation.scenario import parse_scenario
+    from reformation.simulate import simulate
+
+    for name, value in (("encounters", encounters), ("chunk", chunk)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise InputError(f"{name} must be a positive integer; got {value!r}")
+    for name, value in (("dt", dt), ("max_miss", max_miss), ("detection_radius", detection_radius)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+            raise InputError(f"{name} must be > 0; got {value!r}")
+    if isinstance(collision_radius, bool) or not isinstance(collision_radius, (int, float)) or not collision_radius >= 0:
+        raise InputError(f"collision_radius must be >= 0; got {collision_radius!r}")
+    if sensing not in ("oracle", "estimate"):
+        raise InputError(f"sensing must be one of oracle, estimate; got {sensing!r}")
+    specs = [parse_law_spec(law) for law in laws]
+    if not specs:
+        raise InputError("laws must name at least one avoidance law; got none")
+    rng = np.random.default_rng(seed)
+    spacing = 1000.0
+    sampling = max(1, round(0.1 / dt)) * dt
+    chunks = []                                           # geometry first: the same for every law
+    for lo in range(0, int(encounters), int(chunk)):
+        n = min(int(chunk), int(encounters) - lo)
+        chunks.append(_encounter_geometry(n, rng, detection_radius=detection_radius, max_miss=max_miss,
+                                          min_relative_speed=0.1))
+    clearance = {k: [] for k in range(len(specs))}
+    nominal_hits = 0
+    for v_a, v_o, miss, start in chunks:
+        n = len(miss)
+        V = v_a[None] - v_o                                                # (n, 2) agent minus obstacle
+        speed = np.linalg.norm(V, axis=1)
+        normal = np.stack([-V[:, 1], V[:, 0]], axis=1) / speed[:, None]
+        t_close = start / speed
+        P0 = miss[:, None] * normal + V * t_close[:, None]                # obstacle minus agent at t = 0
+        cells = np.stack([spacing * np.arange(n), np.zeros(n)], axis=1)   # (n, 2)
+        duration = float(np.ceil(((start + detection_radius + 0.5) / speed).max() / dt) * dt)
+        nominal_hits += int((np.abs(miss) < collision_radius).sum())
+        obstacles = [{"motion": "linear", "position": (cells[k] + P0[k]).tolist(), "velocity": v_o[k].tolist(),
+                      "collision_radius": float(collision_radius)} for k in range(n)]
+        for j, (name, params) in enumerate(specs):
+            raw = {
+                "name": "closed-loop-audit",
+                "simulation": {"dt": float(dt), "duration": duration, "seed": int(seed)},
+                "agents": {"positions": [[0.0, 0.0]], "offsets": [[0.0, 0.0]], "leader": 1},
+                "formation": {"adjacency": [[0]]},
+                "leader": {"motion": "constant_velocity", "velocity": v_a.tolist(), "tracking_gain": 0.0},
+                "sensing": {"detection_radius": float(detection_radius), "sampling_period": sampling, "mode": sensing},
+                "avoidance": {"law": name, **params},
+                "obstacles": obstacles,
+            }
+            scenario = parse_scenario(raw, source=f"closed-loop audit, law {name!r}")
+            steps = scenario.simulation.steps
+            scenario = scenario.replace(simulation=dataclasses.replace(scenario.simulation, record_every=steps))
+            result = simulate(scenario, initial_positions=cells[:, None, :].copy(), record=True)
+            final = result.trajectory["positions"][-1][:, 0]                # (n, 2)
+            drift = np.linalg.norm(final - (cells + v_a * steps * dt), axis=1).max()
+            if drift > spacing / 2 - 2 * detection_radius:
+                raise RuntimeError(f"closed-loop audit: an agent of law {name!r} drifted {drift:.1f} m from its "
+                                   f"cell; episodes may see each other's obstacles")
+            clearance[j] += [m["min_clearance"] for m in result.episode_metrics]
+    rows = []
+    for j, law in enumerate(laws):
+        c = np.asarray(clearance[j], float)
+        hit = int((c < collision_radius).sum())
+        rows.append({
+            "law": law if isinstance(law, str) else law_label(resolve_law(law)),
+            "encounters": int(encounters), "collided": hit, "share_collided": hit / int(encounters),
+            "mean_min_clearance": float(c.mean()), "min_min_clearance": float(c.min()),
+            "nominal_collided": nominal_hits, "seed": int(seed), "dt": float(dt), "sensing": sensing,
+            "collision_radius": float(collision_radius),
+        })
+    return rows

@@ -147,8 +147,13 @@ def _cmd_audit(args) -> int:
     laws = [x for x in args.laws.split(",") if x]
     results = [approach_audit(law, samples=args.samples, seed=args.seed) for law in laws]
     rows = [r.as_row() for r in results]
+    loop_rows = []
+    if args.closed_loop:
+        from reformation.audit import closed_loop_audit
+
+        loop_rows = closed_loop_audit(laws, encounters=args.closed_loop, seed=args.seed)
     if args.json:
-        print(json.dumps(rows, indent=2))
+        print(json.dumps({"approach": rows, "closed_loop": loop_rows} if args.closed_loop else rows, indent=2))
         return 0
     print(f"Theorem 1 audit: share of sampled approach configurations (|P| <= R, d_m <= r, P.V > 0) "
           f"in which the push increases d_m ({args.samples} samples, seed {args.seed}, dt 1e-3)")
@@ -161,6 +166,10 @@ def _cmd_audit(args) -> int:
             print(f"  counterexample ({law}): P = {tuple(round(float(x), 3) for x in P)}, "
                   f"V = {tuple(round(float(x), 3) for x in V)}, push = {tuple(round(float(x), 3) for x in u)}: "
                   f"d_m {before:.4f} -> {after:.4f}")
+    if loop_rows:
+        print(f"Closed-loop encounters ({args.closed_loop} per law): share closer than the collision radius")
+        for r in loop_rows:
+            print("  " + ", ".join(f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}" for k, v in r.items()))
     return 0
 
 
@@ -184,6 +193,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--root", type=int, help="root agent, numbered from 1 (default: the scenario's leader, or 1)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=_cmd_topology)
+    from reformation.compare import add_compare_parser
+
+    add_compare_parser(sub)
     a = sub.add_parser("audit", help="Theorem 1 audit: how often each law increases d_m, with counterexamples")
     a.add_argument("--laws", default="paper,corrected,paper:cross_sign=textbook",
                    help="comma-separated laws, NAME or NAME:param=value (default: %(default)s)")
@@ -191,6 +203,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--counterexamples", type=int, default=2, help="printed per law")
     a.add_argument("--json", action="store_true")
+    a.add_argument("--closed-loop", type=int, metavar="N", default=0,
+                   help="also run N closed-loop single-agent encounters per law (share closer than the collision radius)")
     a.set_defaults(func=_cmd_audit)
     return p
 

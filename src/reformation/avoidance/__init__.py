@@ -57,11 +57,21 @@ def make_law(name: str, params: dict | None = None, *, path: str = "avoidance"):
 
 
 def switch_law(table: dict, name: str) -> dict:
-    """The avoidance table for law ``name``, keeping only the parameters it accepts."""
+    """The avoidance table for law ``name``.
+
+    Parameters carry over only between laws of one family (class attribute ``family``,
+    e.g. ``paper`` and ``corrected`` share ``"sign"``), where a shared name means the same
+    thing; otherwise the new law starts from its own defaults (``gain`` of ``paper`` is
+    not ``gain`` of ``apf``).
+    """
     import dataclasses
 
     cls = law_class(name)
-    accepted = {f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls) else set()
+    old = table.get("law", "paper")
+    same_family = old in _REGISTRY and getattr(_REGISTRY[old], "family", old) == getattr(cls, "family", name)
+    if not same_family or not dataclasses.is_dataclass(cls):
+        return {"law": name}
+    accepted = {f.name for f in dataclasses.fields(cls)}
     return {"law": name, **{k: v for k, v in table.items() if k in accepted}}
 
 

@@ -104,6 +104,7 @@ class _SignLaw:
 
     axis_factor = True
     rotation_equivariant = False
+    family = "sign"                  # paper and corrected share their parameters
 
     def pairwise(self, P, V, known):
         return sign_push(
