@@ -44,11 +44,12 @@ def test_head_on_two_agents_reciprocal():
 
 
 def test_head_on_full_responsibility_toward_an_agent_that_does_not_react():
-    # Only agent 0 perceives an obstacle (far behind it, irrelevant), so only it is active and
-    # takes all of u: v_0 + u = (1/2, -sqrt3/2); agent 1 keeps its nominal velocity.
+    # activation "obstacle": only agent 0 perceives an obstacle (far behind it, irrelevant), so
+    # only it is active and takes all of u: v_0 + u = (1/2, -sqrt3/2); agent 1 keeps its
+    # nominal velocity.
     far = Perception(np.array([[[[-50.0, 0.0]], [[-50.0, 0.0]]]]), np.zeros((1, 2, 1, 2)),
                      np.array([[[True], [False]]]))
-    law = ORCALaw(time_horizon=2.0, radius=0.5, obstacle_radius=0.1)
+    law = ORCALaw(time_horizon=2.0, radius=0.5, obstacle_radius=0.1, activation="obstacle")
     u = law(np.array([[[0.0, 0.0], [2.0, 0.0]]]), np.array([[[1.0, 0.0], [-1.0, 0.0]]]), far)
     np.testing.assert_allclose(u[0, 0], [-0.5, -S3 / 2], atol=1e-15)
     np.testing.assert_array_equal(u[0, 1], [0.0, 0.0])
@@ -227,12 +228,19 @@ def test_neighbors_against_sorting(rng, N, k, dist):
 def test_registered_with_defaults():
     law = make_law("orca")
     assert law == ORCALaw()
-    assert (law.time_step, law.max_neighbors, law.activation) == (0.05, 10, "obstacle")
+    assert (law.time_step, law.max_neighbors, law.activation) == (0.05, 10, "always")
 
 
-def test_always_breaks_the_zero_push_contract_by_design():
-    with pytest.raises(LawCheckError, match="pushes when no obstacle is known"):
-        check_law(make_law("orca", {"activation": "always"}))
+def test_reciprocal_among_agents_without_any_obstacle():
+    # Two agents 1 m apart head-on at 1 m/s each, nothing known: RVO2 semantics avoid
+    # (each takes half), "obstacle" activation does not.
+    pos = np.array([[[0.0, 0.0], [1.0, 0.0]]])
+    vel = np.array([[[1.0, 0.0], [-1.0, 0.0]]])
+    none = Perception(np.zeros((1, 2, 0, 2)), np.zeros((1, 2, 0, 2)), np.zeros((1, 2, 0), bool))
+    u = make_law("orca")(pos, vel, none)
+    assert np.abs(u).max() > 0
+    np.testing.assert_allclose(u[0, 0], -u[0, 1], atol=1e-12)         # reciprocal: mirror images
+    assert np.all(make_law("orca", {"activation": "obstacle"})(pos, vel, none) == 0)
 
 
 @pytest.mark.parametrize("params", [{"max_neighbors": 0}, {"max_neighbors": 1}, {"time_horizon": 10.0, "radius": 0.5}])

@@ -14,7 +14,8 @@ law and the failed property:
    velocity, vertical and horizontal relative velocity, exact head-on approach, receding
    obstacle on the line of motion);
 3. deterministic: the same input twice gives identical output;
-4. zero push when no obstacle is known, and with ``M = 0`` obstacles;
+4. zero push when no obstacle is known, and with ``M = 0`` obstacles (for a law with
+   ``agent_interaction = True``, with the agents far apart and within its ``max_speed``);
 5. batch consistency: each batch element alone gives what it gives inside the batch;
 6. translation invariance: shifting agents and obstacles by the same vector changes
    nothing (inputs on a dyadic grid, shifts by integers, so the relative vectors are
@@ -156,14 +157,22 @@ def check_law(law, *, seed: int = 0) -> None:
         raise LawCheckError(f"law {name} is not deterministic: two calls on the same input differ by up to "
                             f"{np.max(np.abs(out - again)):g}")
 
-    # 4. nothing known, no obstacles
+    # 4. nothing known, no obstacles. A law that also avoids other agents (class attribute
+    # ``agent_interaction``, e.g. ORCA) is checked with the agents 10 km apart, where no
+    # agent constrains another, and nominal speeds within its speed limit.
     a, v, p = rand
-    unknown = (a, v, _perception(p.position, p.velocity, np.zeros_like(p.known)))
+    a0, v0 = a, v
+    if getattr(law, "agent_interaction", False):
+        a0 = a + 1e4 * np.arange(a.shape[1])[None, :, None]
+        limit = getattr(law, "max_speed", np.inf)          # and within its speed limit
+        speed = np.linalg.norm(v, axis=-1, keepdims=True)
+        v0 = v * np.minimum(1.0, 0.5 * limit / np.maximum(speed, 1e-300))
+    unknown = (a0, v0, _perception(p.position, p.velocity, np.zeros_like(p.known)))
     out0 = _call(law, unknown, "input with no obstacle known")
     if np.any(out0 != 0):
         raise LawCheckError(f"law {name} pushes when no obstacle is known (known all false): max |u| = "
                             f"{np.max(np.abs(out0)):g}")
-    empty = (a, v, _perception(np.zeros((_B, _N, 0, 2)), np.zeros((_B, _N, 0, 2)), np.zeros((_B, _N, 0), bool)))
+    empty = (a0, v0, _perception(np.zeros((_B, _N, 0, 2)), np.zeros((_B, _N, 0, 2)), np.zeros((_B, _N, 0), bool)))
     out_empty = _call(law, empty, "input with M = 0 obstacles")
     if np.any(out_empty != 0):
         raise LawCheckError(f"law {name} pushes with M = 0 obstacles: max |u| = {np.max(np.abs(out_empty)):g}")

@@ -315,14 +315,13 @@ class ORCALaw:
     time_step : float
         ``> 0``, s, the ``w`` of the overlapping case: should equal ``simulation.dt``.
         Default 0.05.
-    activation : {"obstacle", "always"}
-        ``obstacle`` (default): an agent that perceives no known obstacle keeps its nominal
-        velocity (zero push, the law contract of :mod:`reformation.avoidance.checker`); an
-        agent that perceives one solves ORCA against the obstacles and its neighbours, taking
-        half of the responsibility toward neighbours that solve ORCA too and all of it toward
-        those that do not. ``always``: every agent solves ORCA at every step (RVO2 proper:
-        agents avoid each other with no obstacle in sight, and the speed disc always binds).
-        ``always`` breaks the "zero push when nothing is known" check by design.
+    activation : {"always", "obstacle"}
+        ``always`` (default): every agent solves ORCA at every step, as RVO2 does. Agents
+        avoid each other reciprocally with no obstacle in sight, and the speed disc always
+        binds. ``obstacle``: an agent that perceives no known obstacle keeps its nominal
+        velocity; an agent that perceives one solves ORCA against the obstacles and its
+        neighbours, taking half of the responsibility toward neighbours that solve ORCA too
+        and all of it toward those that do not.
 
     Notes
     -----
@@ -357,10 +356,11 @@ class ORCALaw:
     neighbor_distance: float = field(default=3.0, metadata={"rule": number(gt=0)})
     max_neighbors: int = field(default=10, metadata={"rule": number(ge=0, integer=True)})
     time_step: float = field(default=0.05, metadata={"rule": number(gt=0)})
-    activation: str = field(default="obstacle", metadata={"rule": one_of("obstacle", "always")})
+    activation: str = field(default="always", metadata={"rule": one_of("obstacle", "always")})
 
     reference = "van den Berg, Guy, Lin, Manocha, ISRR 2011; RVO2 library"
     rotation_equivariant = True
+    agent_interaction = True        # reciprocal among agents: pushes without any obstacle known
 
     def lines(self, agent_pos, nominal_vel, perception):
         """The ORCA lines of every agent: ``(point, direction (B, N, K, 2), valid (B, N, K),
@@ -391,8 +391,8 @@ class ORCALaw:
         out = nominal_vel.reshape(-1, 2).copy()
         infeasible = np.zeros(B * N, bool)
         if rows.size:
-            v, bad = solve_orca_lp(point.reshape(-1, K, 2)[rows], direction.reshape(-1, K, 2)[rows],
-                                   valid.reshape(-1, K)[rows], self.max_speed, out[rows])
+            v, bad = solve_orca_lp(point.reshape(B * N, K, 2)[rows], direction.reshape(B * N, K, 2)[rows],
+                                   valid.reshape(B * N, K)[rows], self.max_speed, out[rows])
             out[rows] = v
             infeasible[rows] = bad
         return out.reshape(B, N, 2), infeasible.reshape(B, N)
