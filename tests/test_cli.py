@@ -120,3 +120,21 @@ def test_audit_command():
     assert 0.55 < rows["paper"]["share_increased"] < 0.68
     code, out, _ = run_cli("audit", "--samples", "4000")
     assert code == 0 and "counterexample (paper)" in out
+
+
+def test_audit_closed_loop_command():
+    code, out, _ = run_cli("audit", "--samples", "1000", "--laws", "corrected,none", "--closed-loop", "10", "--json")
+    assert code == 0
+    loop = {r["law"]: r for r in json.loads(out)["closed_loop"]}
+    assert loop["none"]["encounters"] == 10
+    assert loop["none"]["collided"] >= loop["corrected"]["collided"]
+
+
+def test_compare_command_writes_tables(tmp_path):
+    code, out, err = run_cli("compare", "paper", "--laws", "paper,none", "--seeds", "1",
+                             "--set", "simulation.duration=5.0", "--out", str(tmp_path), "--no-figures")
+    assert code == 0, err
+    assert (tmp_path / "comparison.md").is_file() and (tmp_path / "comparison.csv").is_file()
+    assert "| paper-linear | paper |" in out
+    code, _, err = run_cli("compare", "papr")
+    assert code == 2 and "did you mean 'paper'" in err
