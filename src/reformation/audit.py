@@ -207,17 +207,9 @@ def resolve_law(law):
     InputError
         For an unknown law name, parameter or value, or a malformed ``key=value`` item.
     """
-    if isinstance(law, tuple) and len(law) == 2 and isinstance(law[0], str):
-        return make_law(law[0], dict(law[1] or {}))
-    if isinstance(law, str):
-        name, _, rest = law.partition(":")
-        params = {}
-        for item in filter(None, (s.strip() for s in rest.split(","))):
-            key, eq, value = item.partition("=")
-            if not eq or not key.strip():
-                raise InputError(f"law parameter must be key=value; got {item!r} in {law!r}")
-            params[key.strip()] = _parse_value(value)
-        return make_law(name.strip(), params)
+    if isinstance(law, str) or (isinstance(law, tuple) and len(law) == 2 and isinstance(law[0], str)):
+        name, params = parse_law_spec(law)
+        return make_law(name, params)
     if not callable(law):
         raise InputError(f"law must be a law object, a name or (name, params); got {law!r}")
     return law
