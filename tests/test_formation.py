@@ -191,3 +191,20 @@ def test_formation_error_zero_in_formation(f):
     leader = 0
     placed = pos[:, leader : leader + 1] + (off - off[leader])[None]
     np.testing.assert_allclose(formation_error(placed, off, leader), 0.0, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("e, n", [(1, 1), (7, 5), (40, 9), (300, 12)])
+def test_scatter_add_sorted_fast_path_matches_bincount_path(e, n):
+    # The segment-sum path (sorted targets, with gaps) against the bincount path (same
+    # values, shuffled order) and a per-arc loop.
+    rng = np.random.default_rng(e * n)
+    index = np.sort(rng.integers(0, n, size=e)).astype(np.intp)
+    values = rng.normal(size=(3, e, 2))
+    perm = rng.permutation(e)
+    fast = scatter_add(values, index, n)
+    shuffled = scatter_add(values[:, perm], index[perm], n)
+    slow = np.zeros((3, n, 2))
+    for k in range(e):
+        slow[:, index[k]] += values[:, k]
+    np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(shuffled, slow, rtol=1e-12, atol=1e-12)

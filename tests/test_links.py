@@ -153,3 +153,18 @@ def test_links_down_matches_slow_reference():
     slow = np.stack([~up[..., link_of_arc == k].all(axis=-1) for k in range(len(pairs))], axis=-1)
     np.testing.assert_array_equal(links_down(up, link_of_arc, len(pairs)), slow)
     assert links_down(np.zeros((3, 0), bool), np.zeros(0, int), 0).shape == (3, 0)
+
+
+def test_memoryless_fast_path_equals_general_rule():
+    # h = 0, dwell 0 takes a shortcut; the general update with a tiny hysteresis and the
+    # definition A' = A o 1[d <= R_c] must agree with it step after step.
+    from reformation.topology.links import arc_lengths, init_links, update_links
+
+    rng = np.random.default_rng(3)
+    arcs = np.array([[0, 1], [1, 0], [2, 1], [3, 2], [0, 3]])
+    p = rng.normal(size=(4, 4, 2)) * 2
+    st = init_links(p, arcs, comm_range=2.5)
+    for _ in range(30):
+        p = p + rng.normal(size=p.shape) * 0.4
+        st = update_links(st, p, arcs, comm_range=2.5)
+        np.testing.assert_array_equal(st.up, arc_lengths(p, arcs) <= 2.5)

@@ -163,3 +163,20 @@ def test_velocity_is_central_difference_of_position(name, t):
     p_minus, _ = at(spec, t - H)
     _, v = at(spec, t)
     np.testing.assert_allclose((p_plus - p_minus) / (2 * H), v, rtol=0, atol=FD_ATOL)
+
+
+def test_mixed_tracks_equal_each_track_alone():
+    # evaluate() computes only the kinds present; mixing kinds must not change any track.
+    from reformation.trajectories import evaluate, make_tracks
+
+    specs = [dict(kind="circular", center=(7.6, 7.0), radius=0.4, omega=1.0),
+             dict(kind="linear", origin=(5.0, 7.0), velocity=(-0.1, -0.1), start_time=1.0),
+             dict(kind="static", origin=(3.0, 3.0)),
+             dict(kind="polyline", waypoints=[(0.0, 0.0), (1.0, 0.0), (1.0, 1.0)], speed=0.5)]
+    together = make_tracks(specs)
+    for t in (0.0, 0.7, 2.5, 9.0):
+        pos, vel = evaluate(together, t)
+        for k, spec in enumerate(specs):
+            p1, v1 = evaluate(make_tracks([spec]), t)
+            np.testing.assert_array_equal(pos[:, k], p1[:, 0])
+            np.testing.assert_array_equal(vel[:, k], v1[:, 0])

@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from reformation.geometry import norm2
+
 __all__ = ["arcs_from_adjacency", "formation_velocity", "dense_consensus_velocity", "formation_error", "scatter_add"]
 
 
@@ -28,12 +30,19 @@ def arcs_from_adjacency(adjacency: np.ndarray) -> np.ndarray:
 def scatter_add(values: np.ndarray, index: np.ndarray, n: int) -> np.ndarray:
     """Sum ``values`` of shape ``(B, E, D)`` into ``(B, n, D)`` by ``index`` ``(E,)``.
 
-    One ``np.bincount`` over flattened (batch, target, component) indices: no Python
-    loop over arcs, and much faster than ``np.add.at``.
+    Sorted ``index`` (the arcs of A, row-major): ``np.add.reduceat`` over the segments;
+    otherwise one ``np.bincount`` over flattened (batch, target, component) indices. No
+    Python loop over arcs either way, and much faster than ``np.add.at``.
     """
     b, e, d = values.shape
     if e == 0:
         return np.zeros((b, n, d))
+    if np.all(index[1:] >= index[:-1]):
+        # sorted targets (arcs of A come row-major): segment sums, no index arrays to build
+        starts = np.flatnonzero(np.r_[True, index[1:] != index[:-1]])
+        out = np.zeros((b, n, d))
+        out[:, index[starts]] = np.add.reduceat(values, starts, axis=1)
+        return out
     flat = (np.arange(b)[:, None, None] * n + index[None, :, None]) * d + np.arange(d)[None, None, :]
     out = np.bincount(flat.ravel(), weights=values.ravel(), minlength=b * n * d)
     return out.reshape(b, n, d)
@@ -79,4 +88,4 @@ def dense_consensus_velocity(xi_self: np.ndarray, xi_others: np.ndarray, admitte
 def formation_error(positions: np.ndarray, offsets: np.ndarray, leader: int) -> np.ndarray:
     """Per-agent error ``|p_i - p_leader - Delta_i|``, shape ``(B, N)``."""
     rel = positions - positions[:, leader : leader + 1] - (offsets - offsets[leader])[None]
-    return np.linalg.norm(rel, axis=-1)
+    return norm2(rel)

@@ -34,6 +34,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from reformation.geometry import norm2
+
 from reformation.topology.links import links_down
 
 __all__ = ["MetricsAccumulator"]
@@ -82,6 +84,7 @@ class MetricsAccumulator:
         self.extra = np.zeros((B, E), bool)
         self.extra_dense = None
         self.n_agents = N
+        self.pairs_iu = np.triu_indices(N, 1)
         self.packets_lost = np.zeros(B, int)
         self.packets_sent = np.zeros(B, int)
         self.max_loss = np.zeros(B, int)
@@ -111,7 +114,7 @@ class MetricsAccumulator:
         self.steps += 1
         # clearance and collisions
         if obstacles.shape[1]:
-            d = np.linalg.norm(positions[:, :, None] - obstacles[:, None], axis=-1)      # (B,N,M)
+            d = norm2(positions[:, :, None] - obstacles[:, None])      # (B,N,M)
             self.min_clearance_agent = np.minimum(self.min_clearance_agent, d.min(axis=2))
             self.min_clearance = np.minimum(self.min_clearance, d.min(axis=(1, 2)))
             hit = d < self.obstacle_radius[None, None]
@@ -121,18 +124,17 @@ class MetricsAccumulator:
             self.in_collision = hit
             self.protection_steps += (d <= self.protection_radius).any(axis=2)
         if N > 1:
-            dd = np.linalg.norm(positions[:, :, None] - positions[:, None], axis=-1)
-            iu = np.triu_indices(N, 1)
-            pair = dd[:, iu[0], iu[1]]
+            iu = self.pairs_iu
+            pair = norm2(positions[:, iu[0]] - positions[:, iu[1]])        # (B, N(N-1)/2)
             self.min_sep = np.minimum(self.min_sep, pair.min(axis=1))
             hit = pair < self.agent_radius
             onset = hit if self.in_agent_collision is None else hit & ~self.in_agent_collision
             self.agent_collisions += onset.sum(axis=1)
             self.in_agent_collision = hit
-        push = np.linalg.norm(u_obs, axis=-1)
+        push = norm2(u_obs)
         self.avoid_steps += push > 0
         self.effort += push * self.dt
-        self.path_length += np.linalg.norm(velocity, axis=-1) * self.dt
+        self.path_length += norm2(velocity) * self.dt
         # formation error
         emax = error.max(axis=1)
         self.peak_error = np.maximum(self.peak_error, emax)
@@ -148,7 +150,7 @@ class MetricsAccumulator:
         self.last_error = error
         # links (events counted against the previous step)
         link_down = links_down(up, self.link_of_arc, self.n_links)
-        if self.prev_up is not None:
+        if self.prev_up is not None and not np.array_equal(self.prev_up, up):   # link events are rare
             broke = self.prev_up & ~up
             came = ~self.prev_up & up
             lbroke = ~self.prev_link_down & link_down
@@ -166,7 +168,8 @@ class MetricsAccumulator:
         self.max_outage = np.where(settled_before, np.maximum(self.max_outage, outage), self.max_outage)
         self.max_link_outage = np.where(settled_before, np.maximum(self.max_link_outage, link_down.sum(axis=1)), self.max_link_outage)
         self.prev_up, self.prev_link_down = up, link_down
-        self.extra |= up & self.outside_A[None]
+        if self.outside_A.any():
+            self.extra |= up & self.outside_A[None]
 
     def finalize(self, t_end, link_pairs) -> list[dict]:
         """One metrics dict per episode (plain Python types, JSON-ready)."""

@@ -26,6 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reformation.geometry import norm2
+
 __all__ = ["SensingState", "Perception", "init_sensing", "sample", "perceive", "oracle"]
 
 
@@ -75,7 +77,7 @@ def sample(
     measured = np.broadcast_to(obstacle_pos[:, None], state.sample_pos.shape)
     if noise_std > 0:
         measured = measured + rng.normal(0.0, noise_std, size=measured.shape)
-    in_range = np.linalg.norm(obstacle_pos[:, None] - agent_pos[:, :, None], axis=-1) <= detection_radius
+    in_range = norm2(obstacle_pos[:, None] - agent_pos[:, :, None]) <= detection_radius
     seen = in_range
     if missed_probability > 0:
         missed = rng.random(in_range.shape) < missed_probability
@@ -104,5 +106,5 @@ def oracle(agent_pos: np.ndarray, obstacle_pos: np.ndarray, obstacle_vel: np.nda
     """True positions and velocities of the obstacles within the detection radius."""
     shape = (agent_pos.shape[0], agent_pos.shape[1], obstacle_pos.shape[1], 2)
     position = np.broadcast_to(obstacle_pos[:, None], shape)
-    known = np.linalg.norm(position - agent_pos[:, :, None], axis=-1) <= detection_radius
+    known = norm2(position - agent_pos[:, :, None]) <= detection_radius
     return Perception(position=position, velocity=np.broadcast_to(obstacle_vel[:, None], shape), known=known)

@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from reformation.geometry import norm2
+
 from reformation import sensing as sensing_mod
 from reformation.communication import CommState, deliver, init_comm
 from reformation.formation import arcs_from_adjacency, dense_consensus_velocity, formation_error, formation_velocity
@@ -189,7 +191,7 @@ def _admit_extra(model: Model, p: np.ndarray, xi: np.ndarray, transmitting: np.n
     intr, _ = evaluate(model.intruders, t)
     senders = np.concatenate([p, intr], axis=1)
     n = p.shape[1]
-    in_range = np.linalg.norm(p[:, :, None] - senders[:, None], axis=-1) <= s.topology.comm_range
+    in_range = norm2(p[:, :, None] - senders[:, None]) <= s.topology.comm_range
     in_range[:, np.arange(n), np.arange(n)] = False
     sending = np.concatenate([transmitting, np.ones((p.shape[0], senders.shape[1] - n), bool)], axis=1)
     admitted = in_range & sending[:, None, :]

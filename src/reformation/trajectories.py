@@ -122,16 +122,23 @@ def _polyline(tracks: Tracks, t: float) -> tuple[np.ndarray, np.ndarray]:
 
 def evaluate(tracks: Tracks, t: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact position and velocity of every track at time ``t``: two ``(B, K, 2)`` arrays."""
-    kind = tracks.kind[None, :, None]
-    elapsed = np.maximum(t - tracks.start_time, 0.0)[..., None]
-    started = (t >= tracks.start_time)[..., None]
-    lin_pos = tracks.origin + tracks.velocity * elapsed
-    lin_vel = np.where(started, tracks.velocity, 0.0)
-    angle = (tracks.omega * t + tracks.phase)[..., None]
-    unit = np.concatenate([np.cos(angle), np.sin(angle)], axis=-1)
-    circ_pos = tracks.center + tracks.radius[..., None] * unit
-    circ_vel = (tracks.radius * tracks.omega)[..., None] * np.concatenate([-np.sin(angle), np.cos(angle)], axis=-1)
-    poly_pos, poly_vel = _polyline(tracks, t)
-    pos = np.select([kind == STATIC, kind == LINEAR, kind == CIRCULAR], [tracks.origin, lin_pos, circ_pos], poly_pos)
-    vel = np.select([kind == STATIC, kind == LINEAR, kind == CIRCULAR], [np.zeros_like(lin_vel), lin_vel, circ_vel], poly_vel)
+    pos = np.array(tracks.origin)                           # static
+    vel = np.zeros_like(pos)
+    present = set(tracks.kind.tolist())                     # evaluate only the kinds in use
+    if LINEAR in present:
+        sel = tracks.kind == LINEAR
+        elapsed = np.maximum(t - tracks.start_time[:, sel], 0.0)[..., None]
+        pos[:, sel] = tracks.origin[:, sel] + tracks.velocity[:, sel] * elapsed
+        vel[:, sel] = np.where((t >= tracks.start_time[:, sel])[..., None], tracks.velocity[:, sel], 0.0)
+    if CIRCULAR in present:
+        sel = tracks.kind == CIRCULAR
+        angle = (tracks.omega[:, sel] * t + tracks.phase[:, sel])[..., None]
+        rho = tracks.radius[:, sel][..., None]
+        pos[:, sel] = tracks.center[:, sel] + rho * np.concatenate([np.cos(angle), np.sin(angle)], axis=-1)
+        vel[:, sel] = (rho * tracks.omega[:, sel][..., None]) * np.concatenate([-np.sin(angle), np.cos(angle)], axis=-1)
+    if POLYLINE in present:
+        sel = tracks.kind == POLYLINE
+        poly_pos, poly_vel = _polyline(tracks, t)
+        pos[:, sel] = poly_pos[:, sel]
+        vel[:, sel] = poly_vel[:, sel]
     return pos, vel

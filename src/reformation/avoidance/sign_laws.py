@@ -21,6 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from reformation.geometry import norm2
+
 from reformation.avoidance import register
 from reformation.validation import boolean, number, one_of
 
@@ -37,7 +39,7 @@ def sgn0(x: np.ndarray) -> np.ndarray:
 def miss_distance(P: np.ndarray, V: np.ndarray) -> np.ndarray:
     """Eq. (5) as ``|P x V| / |V|``; ``inf`` where ``|V|`` is (numerically) zero."""
     cross = P[..., 0] * V[..., 1] - P[..., 1] * V[..., 0]
-    speed = np.linalg.norm(V, axis=-1)
+    speed = norm2(V)
     return np.divide(np.abs(cross), speed, out=np.full(speed.shape, np.inf), where=speed > _TINY)
 
 

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reformation.geometry import norm2
+
 __all__ = ["LinkState", "arc_lengths", "init_links", "update_links", "dense_adjacency", "link_pairs", "links_down"]
 
 
@@ -30,7 +32,7 @@ class LinkState:
 
 def arc_lengths(positions: np.ndarray, arcs: np.ndarray) -> np.ndarray:
     """Distances ``d_ij`` on the arcs only, ``(B, E)``: cost linear in the number of links."""
-    return np.linalg.norm(positions[:, arcs[:, 0]] - positions[:, arcs[:, 1]], axis=-1)
+    return norm2(positions[:, arcs[:, 0]] - positions[:, arcs[:, 1]])
 
 
 def init_links(positions: np.ndarray, arcs: np.ndarray, *, comm_range: float) -> LinkState:
@@ -49,6 +51,8 @@ def update_links(
 ) -> LinkState:
     """One step of eq. (11) with optional hysteresis and dwell time."""
     d = arc_lengths(positions, arcs)
+    if hysteresis == 0 and dwell_steps == 0:          # the paper's memoryless rule
+        return LinkState(up=d <= comm_range, streak=state.streak)
     restorable = d <= comm_range - hysteresis
     streak = np.where(~state.up & restorable, state.streak + 1, 0)
     restore = ~state.up & restorable & (streak > dwell_steps)
