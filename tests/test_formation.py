@@ -208,3 +208,20 @@ def test_scatter_add_sorted_fast_path_matches_bincount_path(e, n):
         slow[:, index[k]] += values[:, k]
     np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(shuffled, slow, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("n", [3, 8, 32])
+def test_dense_small_formation_path_matches_arc_path(n):
+    # n <= DENSE_MAX_AGENTS takes the dense (B, N, N) matmul; passing the senders' values
+    # explicitly (received=) forces the per-arc path. Same numbers up to rounding.
+    rng = np.random.default_rng(n)
+    A = (rng.random((n, n)) < 0.4).astype(int)
+    np.fill_diagonal(A, 0)
+    arcs = arcs_from_adjacency(A)
+    pos = rng.normal(size=(4, n, 2))
+    off = rng.normal(size=(n, 2))
+    active = rng.random((4, len(arcs))) < 0.7
+    dense = formation_velocity(pos, off, arcs, active, gain=0.7)
+    xi = pos - off[None]
+    per_arc = formation_velocity(pos, off, arcs, active, gain=0.7, received=xi[:, arcs[:, 1]])
+    np.testing.assert_allclose(dense, per_arc, rtol=1e-12, atol=1e-12)

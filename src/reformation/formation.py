@@ -18,6 +18,8 @@ import numpy as np
 
 from reformation.geometry import norm2
 
+DENSE_MAX_AGENTS = 32   # formation_velocity uses dense (B, N, N) weights up to this N
+
 __all__ = ["arcs_from_adjacency", "formation_velocity", "dense_consensus_velocity", "formation_error", "scatter_add"]
 
 
@@ -70,6 +72,12 @@ def formation_velocity(
         return np.zeros_like(positions)
     shifted = positions - offsets[None]          # xi_i = p_i - Delta_i
     i, j = arcs[:, 0], arcs[:, 1]
+    if received is None and n <= DENSE_MAX_AGENTS and np.unique(i * n + j).size == i.size:
+        # small formations (arcs without repeats): the real-time adjacency as dense
+        # (B, N, N) weights, one matmul
+        w = np.zeros((positions.shape[0], n, n))
+        w[:, i, j] = arc_active
+        return gain * (w @ shifted - w.sum(axis=2)[..., None] * shifted)
     sender = shifted[:, j] if received is None else received
     term = (sender - shifted[:, i]) * arc_active[..., None]
     return gain * scatter_add(term, i, n)

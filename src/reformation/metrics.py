@@ -125,7 +125,9 @@ class MetricsAccumulator:
             self.protection_steps += (d <= self.protection_radius).any(axis=2)
         if N > 1:
             iu = self.pairs_iu
-            pair = norm2(positions[:, iu[0]] - positions[:, iu[1]])        # (B, N(N-1)/2)
+            x, y = positions[..., 0], positions[..., 1]            # gathers on 2-D arrays are faster
+            dx, dy = x[:, iu[0]] - x[:, iu[1]], y[:, iu[0]] - y[:, iu[1]]
+            pair = np.sqrt(dx * dx + dy * dy)                        # (B, N(N-1)/2)
             self.min_sep = np.minimum(self.min_sep, pair.min(axis=1))
             hit = pair < self.agent_radius
             onset = hit if self.in_agent_collision is None else hit & ~self.in_agent_collision

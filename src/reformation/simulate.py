@@ -51,6 +51,7 @@ class Model:
     in_A: np.ndarray              # (N, N + I) bool: receiver i admits sender k under the whitelist
     stop_moving_time: np.ndarray  # (N,) inf where the agent never fails
     stop_transmitting_time: np.ndarray  # (N,)
+    ideal_links: bool             # no loss, no delay, nobody stops transmitting
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,8 @@ def build_model(scenario: Scenario, batch: int = 1) -> Model:
         intruders=make_tracks([o.track() for o in s.intruders], batch),
         forged_offset=np.asarray([o.forged_offset for o in s.intruders], float).reshape(-1, 2),
         in_A=in_A, stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
+        ideal_links=(s.faults.loss_model == "none" and s.faults.delay_steps == 0
+                     and not np.isfinite(fail["stop_transmitting"]).any()),
     )
 
 
@@ -149,9 +152,13 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
         perception = sensing_mod.perceive(sens, t)
     xi = p - model.offsets[None]
     transmitting = np.broadcast_to(t < model.stop_transmitting_time, p.shape[:2])
-    comm, delivery = deliver(state.comm, xi, links.up, transmitting, model.arcs, s.faults, rng)
-    nominal = formation_velocity(p, model.offsets, model.arcs, delivery.active, gain=s.formation.gain,
-                                 received=delivery.value)
+    if model.ideal_links:            # no loss, delay or silent sender: every arc in range delivers xi_j(k)
+        comm, active, received = state.comm, links.up, None
+        lost = silent = np.zeros_like(links.up)
+    else:
+        comm, delivery = deliver(state.comm, xi, links.up, transmitting, model.arcs, s.faults, rng)
+        active, received, lost, silent = delivery.active, delivery.value, delivery.lost, delivery.silent
+    nominal = formation_velocity(p, model.offsets, model.arcs, active, gain=s.formation.gain, received=received)
     admitted_extra = None
     if model.intruders.count or s.topology.trust == "open":
         admitted_extra = _admit_extra(model, p, xi, transmitting, t)
@@ -173,8 +180,8 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
     velocity = np.where((t >= model.stop_moving_time)[None, :, None], 0.0, velocity)
     nxt = SimState(k=state.k + 1, positions=p + model.dt * velocity, links=links, sensing=sens, comm=comm)
     info = StepInfo(t=t, obstacle_pos=obs_pos, obstacle_vel=obs_vel, up=links.up, nominal=nominal,
-                    u_obs=u_obs, velocity=velocity, perception=perception, lost=delivery.lost,
-                    silent=delivery.silent, admitted_extra=admitted_extra, infeasible=infeasible)
+                    u_obs=u_obs, velocity=velocity, perception=perception, lost=lost,
+                    silent=silent, admitted_extra=admitted_extra, infeasible=infeasible)
     return nxt, info
 
 

@@ -79,8 +79,12 @@ def link_pairs(arcs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def links_down(up: np.ndarray, link_of_arc: np.ndarray, n_links: int) -> np.ndarray:
     """Which links are down, ``(..., L)`` from arc states ``up`` ``(..., E)``: a link is
     down while any of its arcs is."""
-    from reformation.formation import scatter_add
-
     lead = up.shape[:-1]
-    flat = (~up).reshape(int(np.prod(lead)), up.shape[-1], 1).astype(float)
-    return (scatter_add(flat, link_of_arc, n_links)[..., 0] > 0).reshape(*lead, n_links)
+    out = np.zeros((*lead, n_links), bool)
+    if up.shape[-1] == 0:
+        return out
+    order = np.argsort(link_of_arc, kind="stable")            # arcs grouped by link
+    grouped = link_of_arc[order]
+    starts = np.flatnonzero(np.r_[True, grouped[1:] != grouped[:-1]])
+    out[..., grouped[starts]] = np.logical_or.reduceat(~up[..., order], starts, axis=-1)
+    return out
