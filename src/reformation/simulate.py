@@ -94,7 +94,9 @@ def _leader_track(s: Scenario, batch: int) -> Tracks:
     return make_tracks([spec], batch)
 
 
-def build_model(scenario: Scenario, batch: int = 1) -> Model:
+def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | None = None) -> Model:
+    """Arrays of ``scenario`` for ``batch`` episodes; ``obstacle_specs`` (track dicts whose
+    values may carry a leading batch axis) replace the scenario's obstacle tracks."""
     s = validate(scenario)
     arcs = arcs_from_adjacency(s.formation.matrix)
     pairs, link_of_arc = link_pairs(arcs)
@@ -106,7 +108,8 @@ def build_model(scenario: Scenario, batch: int = 1) -> Model:
         fail[f.mode][f.agent - 1] = min(fail[f.mode][f.agent - 1], f.time)
     return Model(
         scenario=s, arcs=arcs, offsets=np.asarray(s.agents.offsets, float), leader=s.agents.leader_index,
-        obstacles=make_tracks([o.track() for o in s.obstacles], batch), leader_track=_leader_track(s, batch),
+        obstacles=make_tracks(obstacle_specs if obstacle_specs is not None else [o.track() for o in s.obstacles], batch),
+        leader_track=_leader_track(s, batch),
         law=s.avoidance.build(), dt=s.simulation.dt,
         sample_every=int(round(s.sensing.sampling_period / s.simulation.dt)),
         dwell_steps=int(np.ceil(s.topology.dwell_time / s.simulation.dt - 1e-9)),
@@ -223,14 +226,20 @@ class SimulationResult:
 
 
 def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarray | None = None,
-             record: bool = True, progress: bool = False) -> SimulationResult:
+             record: bool = True, progress: bool = False, rng=None,
+             obstacle_specs: list | None = None) -> SimulationResult:
     """Run ``scenario`` for ``simulation.duration`` and return metrics and trajectory.
 
     ``record=False`` keeps only the online metrics (memory independent of run length).
+    ``rng`` (default: ``numpy.random.default_rng(simulation.seed)``) supplies every draw
+    made during the run; :func:`reformation.episodes.simulate_episodes` passes one stream per
+    episode. ``obstacle_specs``: see :func:`build_model`.
     """
-    model = build_model(scenario, batch if initial_positions is None else initial_positions.shape[0])
+    model = build_model(scenario, batch if initial_positions is None else initial_positions.shape[0],
+                        obstacle_specs=obstacle_specs)
     s = model.scenario
-    rng = np.random.default_rng(s.simulation.seed)
+    if rng is None:
+        rng = np.random.default_rng(s.simulation.seed)
     state = initial_state(model, initial_positions)
     B, N, _ = state.positions.shape
     law = model.law

@@ -1,0 +1,95 @@
+"""Batched Monte Carlo: many randomised episodes of one scenario in one simulation.
+
+Episode ``b`` of a study with seed ``s`` owns the random stream
+``numpy.random.default_rng([s, b])``. It draws, in this order, its initial perturbations
+(agent positions, then each obstacle's position and velocity) and then every runtime draw
+of its own (sensor noise, missed samples, packet loss). So episode ``b`` gives the same
+result whether it runs alone or inside a batch of any size, with any other episodes: the
+batch axis is only a way to run them together.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from reformation.scenario import Scenario
+from reformation.simulate import SimulationResult, simulate
+from reformation.validation import InputError, build, check, number
+
+__all__ = ["Randomization", "EpisodeStreams", "simulate_episodes"]
+
+
+@dataclass(frozen=True)
+class Randomization:
+    """Per-episode perturbations, Gaussian with these standard deviations (0: none).
+
+    ``position_std`` moves each agent's initial position; ``obstacle_position_std`` the
+    start of static and linear obstacles and the centre of circular ones (waypoint paths
+    stay as given); ``obstacle_velocity_std`` the velocity of linear obstacles.
+    """
+
+    position_std: float = field(default=0.0, metadata={"rule": number(ge=0)})
+    obstacle_position_std: float = field(default=0.0, metadata={"rule": number(ge=0)})
+    obstacle_velocity_std: float = field(default=0.0, metadata={"rule": number(ge=0)})
+
+    @classmethod
+    def from_table(cls, table: dict) -> "Randomization":
+        return build(cls, table, "randomization")
+
+
+class EpisodeStreams:
+    """One generator per episode behind the two calls the simulator makes,
+    ``random(shape)`` and ``normal(loc, scale, size)``, with ``shape[0]`` the batch axis."""
+
+    def __init__(self, generators: list[np.random.Generator]):
+        self.generators = generators
+
+    def _split(self, shape) -> tuple:
+        shape = tuple(shape)
+        if not shape or shape[0] != len(self.generators):
+            raise ValueError(f"draw shape must lead with the batch size {len(self.generators)}; got {shape}")
+        return shape[1:]
+
+    def random(self, shape) -> np.ndarray:
+        tail = self._split(shape)
+        return np.stack([g.random(tail) for g in self.generators])
+
+    def normal(self, loc=0.0, scale=1.0, size=None) -> np.ndarray:
+        tail = self._split(size)
+        return np.stack([g.normal(loc, scale, tail) for g in self.generators])
+
+
+def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,
+                      randomization: Randomization = Randomization(), record: bool = False,
+                      progress: bool = False) -> SimulationResult:
+    """Run ``episodes`` (a count, or the episode indices) of ``scenario`` as one batch.
+
+    Returns a :class:`~reformation.simulate.SimulationResult` whose ``episode_metrics``
+    follow the order of ``episodes``. ``seed`` defaults to ``simulation.seed``.
+    """
+    check(randomization, "randomization")
+    if isinstance(episodes, bool) or not isinstance(episodes, (int, np.integer, list, tuple, range, np.ndarray)):
+        raise InputError(f"episodes must be a positive count or a list of indices >= 0; got {episodes!r}")
+    ids = list(range(episodes)) if isinstance(episodes, (int, np.integer)) else list(episodes)
+    if not ids or any(not isinstance(b, (int, np.integer)) or isinstance(b, bool) or b < 0 for b in ids):
+        raise InputError(f"episodes must be a positive count or a list of indices >= 0; got {episodes!r}")
+    seed = scenario.simulation.seed if seed is None else seed
+    gens = [np.random.default_rng([seed, int(b)]) for b in ids]
+    B, N = len(ids), scenario.agents.count
+    base = np.asarray(scenario.agents.positions, float)
+    positions = np.stack([base + g.normal(0.0, randomization.position_std, (N, 2)) for g in gens])
+    specs = []
+    for o in scenario.obstacles:
+        spec = o.track()
+        dp = np.stack([g.normal(0.0, randomization.obstacle_position_std, 2) for g in gens])
+        dv = np.stack([g.normal(0.0, randomization.obstacle_velocity_std, 2) for g in gens])
+        if spec["kind"] in ("static", "linear", "circular"):   # waypoint paths are not perturbed
+            key = "center" if spec["kind"] == "circular" else "origin"
+            spec[key] = np.asarray(spec[key], float) + dp
+        if spec["kind"] == "linear":
+            spec["velocity"] = np.asarray(spec["velocity"], float) + dv
+        specs.append(spec)
+    return simulate(scenario, initial_positions=positions, record=record, progress=progress,
+                    rng=EpisodeStreams(gens), obstacle_specs=specs)

@@ -1,0 +1,66 @@
+"""Batched Monte Carlo: episodes equal their separate runs, whatever the batch."""
+
+import numpy as np
+import pytest
+
+from reformation.episodes import EpisodeStreams, Randomization, simulate_episodes
+from reformation.scenario import load_scenario
+from reformation.simulate import simulate
+from reformation.validation import InputError
+
+NOISY = {"sensing.noise_std": 0.02, "simulation.duration": 60.0,
+         "faults": {"loss_model": "gilbert_elliott", "good_to_bad": 0.05, "bad_to_good": 0.3,
+                    "missed_sample_probability": 0.1}}
+RAND = Randomization(position_std=0.3, obstacle_position_std=0.3, obstacle_velocity_std=0.02)
+
+
+def test_batch_equals_separate_runs_with_noise_and_loss():
+    s = load_scenario("paper-linear", NOISY)
+    ids = [0, 1, 3, 7]
+    batch = simulate_episodes(s, ids, randomization=RAND).episode_metrics
+    for k, b in enumerate(ids):
+        assert simulate_episodes(s, [b], randomization=RAND).episode_metrics[0] == batch[k]
+
+
+def test_episodes_differ_and_reproduce():
+    s = load_scenario("paper-linear", NOISY)
+    a = simulate_episodes(s, 3, randomization=RAND).episode_metrics
+    b = simulate_episodes(s, 3, randomization=RAND).episode_metrics
+    assert a == b
+    assert len({m["min_clearance"] for m in a}) == 3
+    other = simulate_episodes(s, 3, seed=99, randomization=RAND).episode_metrics
+    assert other != a
+
+
+def test_no_randomization_no_noise_equals_plain_run():
+    s = load_scenario("paper-linear", {"simulation.duration": 60.0})
+    plain = simulate(s, record=False).metrics
+    assert all(m == plain for m in simulate_episodes(s, 4).episode_metrics)
+
+
+def test_obstacle_randomization_moves_the_obstacle():
+    s = load_scenario("paper-linear", {"simulation.duration": 5.0})
+    r = simulate_episodes(s, 2, randomization=Randomization(obstacle_position_std=1.0), record=True)
+    obs0 = r.trajectory["obstacles"][0, :, 0]          # (B, 2) at t = 0
+    assert not np.allclose(obs0[0], obs0[1])
+    assert not np.allclose(obs0[0], [5.0, 7.0])
+
+
+@pytest.mark.parametrize("episodes", [0, [], [-1], [1.5], True])
+def test_bad_episodes(episodes):
+    with pytest.raises(InputError, match="episodes must be"):
+        simulate_episodes(load_scenario("paper-linear"), episodes)
+
+
+def test_bad_randomization():
+    with pytest.raises(InputError, match="randomization.position_std must be >= 0; got -1"):
+        simulate_episodes(load_scenario("paper-linear"), 1, randomization=Randomization(position_std=-1.0))
+
+
+def test_streams_split_along_the_batch_axis():
+    gens = [np.random.default_rng([0, b]) for b in range(3)]
+    draws = EpisodeStreams(gens).random((3, 4))
+    for b in range(3):
+        np.testing.assert_array_equal(draws[b], np.random.default_rng([0, b]).random(4))
+    with pytest.raises(ValueError, match="batch size 3"):
+        EpisodeStreams(gens).random((2, 4))
