@@ -1,0 +1,51 @@
+"""Timing helpers shared by the benchmark scripts (plain Python, no test runner)."""
+
+from __future__ import annotations
+
+import platform
+import statistics
+import time
+import tracemalloc
+
+import numpy as np
+
+
+def median_time(fn, *, repeat: int = 5, number: int = 1) -> float:
+    """Median wall time of ``fn()`` in seconds over ``repeat`` runs of ``number`` calls."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        times.append((time.perf_counter() - t0) / number)
+    return statistics.median(times)
+
+
+def peak_memory_mb(fn) -> float:
+    """Peak Python-allocated memory (tracemalloc, NumPy buffers included) of one ``fn()``."""
+    tracemalloc.start()
+    try:
+        fn()
+        return tracemalloc.get_traced_memory()[1] / 2**20
+    finally:
+        tracemalloc.stop()
+
+
+def fit_exponent(ns, ts) -> float:
+    """Slope of log t against log n (least squares)."""
+    return float(np.polyfit(np.log(ns), np.log(ts), 1)[0])
+
+
+def machine() -> str:
+    import os
+
+    import scipy
+
+    return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
+            f"{platform.python_version()}, NumPy {np.__version__}, SciPy {scipy.__version__}")
+
+
+def table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
