@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import assume, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from degenerate import PV_CASES, pv_arrays
@@ -212,18 +212,21 @@ def test_theorem1_false_for_paper_law_case_B():
     assert _dm_rate(P, V, push(P, V, law="corrected")) > 0
 
 
-unit = st.floats(-1, 1, allow_nan=False)
-
-
 @settings(max_examples=300)
-@given(unit, unit, unit, unit)
-def test_corrected_law_increases_miss_distance(Px, Py, Vx, Vy):
+@given(st.floats(0.0, 2 * math.pi), st.floats(0.05, 1.0), st.floats(0.05, 1.0),
+       st.floats(1e-3, 0.79), st.booleans())
+def test_corrected_law_increases_miss_distance(heading, speed, ahead, miss, left):
     # NOTES.md: dropping sgn(P_l V_l) gives a push that increases d_m in every gated configuration.
-    # Strictly approaching (P.V > 1e-3) and off the head-on line (|c| > 1e-6): at closest approach
-    # (P.V = 0) d_m = |P| is stationary in the direction of V and the first-order rate is 0.
-    P, V = (Px, Py), (Vx, Vy)
+    # Approaching configurations built directly (no filtering): the obstacle lies `ahead` along
+    # V and `miss` to one side, so P.V > 0 and d_m = miss in (0, r). (At closest approach,
+    # P.V = 0, or exactly head-on, the first-order rate is 0, so both are left out.)
+    Vx, Vy = speed * math.cos(heading), speed * math.sin(heading)
+    nx, ny = -math.sin(heading), math.cos(heading)
+    side = 1.0 if left else -1.0
+    P = (ahead * math.cos(heading) + side * miss * nx, ahead * math.sin(heading) + side * miss * ny)
+    V = (Vx, Vy)
     u = push(P, V, law="corrected")
-    assume(np.any(u != 0) and abs(Px * Vy - Py * Vx) > 1e-6 and Px * Vx + Py * Vy > 1e-3)
+    assert np.any(u != 0)
     assert _dm_rate(P, V, u) > 0
 
 
