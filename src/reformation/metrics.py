@@ -152,19 +152,21 @@ class MetricsAccumulator:
         self.last_error = error
         # links (events counted against the previous step)
         link_down = links_down(up, self.link_of_arc, self.n_links)
-        if self.prev_up is not None and not np.array_equal(self.prev_up, up):   # link events are rare
-            broke = self.prev_up & ~up
-            came = ~self.prev_up & up
-            lbroke = ~self.prev_link_down & link_down
-            post = settled_before[:, None]
-            self.breaks += broke & post
-            self.recoveries += came & post
-            self.transient_breaks += broke & ~post
-            self.transient_recoveries += came & ~post
-            self.link_breaks += lbroke & post
-            self.link_transient_breaks += lbroke & ~post
-            first = settled_before & broke.any(axis=1) & np.isnan(self.first_break)
-            self.first_break = np.where(first, t, self.first_break)
+        if self.prev_up is not None:
+            rows = np.flatnonzero((self.prev_up != up).any(axis=1))     # link events are rare: only
+            if rows.size:                                                # the episodes that have one
+                prev, now = self.prev_up[rows], up[rows]
+                broke, came = prev & ~now, ~prev & now
+                lbroke = ~self.prev_link_down[rows] & link_down[rows]
+                post = settled_before[rows, None]
+                self.breaks[rows] += broke & post
+                self.recoveries[rows] += came & post
+                self.transient_breaks[rows] += broke & ~post
+                self.transient_recoveries[rows] += came & ~post
+                self.link_breaks[rows] += lbroke & post
+                self.link_transient_breaks[rows] += lbroke & ~post
+                first = settled_before[rows] & broke.any(axis=1) & np.isnan(self.first_break[rows])
+                self.first_break[rows] = np.where(first, t, self.first_break[rows])
         self.all_up_since = np.where(all_up, np.where(np.isnan(self.all_up_since), t, self.all_up_since), np.nan)
         outage = (~up).sum(axis=1)
         self.max_outage = np.where(settled_before, np.maximum(self.max_outage, outage), self.max_outage)

@@ -19,7 +19,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reformation.geometry import norm2
 
 __all__ = ["LinkState", "arc_lengths", "init_links", "update_links", "dense_adjacency", "link_pairs", "links_down"]
 
@@ -32,7 +31,10 @@ class LinkState:
 
 def arc_lengths(positions: np.ndarray, arcs: np.ndarray) -> np.ndarray:
     """Distances ``d_ij`` on the arcs only, ``(B, E)``: cost linear in the number of links."""
-    return norm2(positions[:, arcs[:, 0]] - positions[:, arcs[:, 1]])
+    x, y = positions[..., 0], positions[..., 1]          # gathers on 2-D arrays are ~4x faster
+    i, j = arcs[:, 0], arcs[:, 1]
+    dx, dy = x[:, i] - x[:, j], y[:, i] - y[:, j]
+    return np.sqrt(dx * dx + dy * dy)
 
 
 def init_links(positions: np.ndarray, arcs: np.ndarray, *, comm_range: float) -> LinkState:
