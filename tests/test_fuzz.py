@@ -127,6 +127,8 @@ def test_random_valid_scenarios_run_clean(raw):
     ("[simulatoin]\ndt = 0.1", "did you mean 'simulation'"),
     ("[faults]\nloss_probability = inf", "faults.loss_probability must be a finite number; got inf"),
     ("[[failures]]\nagent = 0", "failures[0].agent must be >= 1; got 0"),
+    ("[faults]\ndelay_steps = 1000000000000000000", "faults.delay_steps must be <= 100000"),
+    ("[faults]\ndelay_steps = 5000", "faults.delay_steps must be <= the number of steps (3000); got 5000"),
 ])
 def test_bad_files_exit_2_with_one_line(tmp_path, text, needle):
     # Start from the built-in file and overwrite (TOML tables can't repeat: rewrite the table).

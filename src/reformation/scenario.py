@@ -171,7 +171,8 @@ class FaultsConfig:
     loss_good: float = _f(0.0, _PROB, "gilbert_elliott: P(lost) in the good state")
     loss_bad: float = _f(1.0, _PROB, "gilbert_elliott: P(lost) in the bad state")
     on_loss: str = _f("drop", one_of("drop", "hold"), "a lost message drops the term, or holds the last received value")
-    delay_steps: int = _f(0, number(ge=0, integer=True), "messages arrive this many steps late")
+    delay_steps: int = _f(0, number(ge=0, le=100_000, integer=True),
+                          "messages arrive this many steps late (a history of that many steps is kept)")
     missed_sample_probability: float = _f(0.0, number(ge=0, lt=1), "P(a sensor sample is missed)")
 
 
@@ -296,6 +297,9 @@ def validate(s: Scenario) -> Scenario:
                 raise InputError(f"{key}[{k}].waypoints must list at least one point for motion 'waypoints'; got {o.waypoints!r}")
             if o.motion == "waypoints" and o.speed <= 0:
                 raise InputError(f"{key}[{k}].speed must be > 0 for motion 'waypoints'; got {o.speed}")
+    if s.faults.delay_steps > s.simulation.steps:
+        raise InputError(f"faults.delay_steps must be <= the number of steps ({s.simulation.steps}); "
+                         f"got {s.faults.delay_steps}")
     for k, f in enumerate(s.failures):
         if f.agent > n:
             raise InputError(f"failures[{k}].agent must be between 1 and {n}; got {f.agent}")
