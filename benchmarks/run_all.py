@@ -25,8 +25,13 @@ def main() -> None:
         bench_law.run(),
         "## Batched episodes of paper-linear\n",
         "`benchmarks/bench_episodes.py`: `simulate_episodes` with per-episode randomisation, "
-        "online metrics only, 200 steps, beside B separate runs of one episode each.\n",
+        "online metrics only, beside B separate runs of one episode each (per-step cost from "
+        "runs of 200 and 400 steps), and one measured full-length run of 10,000 episodes.\n",
         bench_episodes.run(),
+        "## Not measured yet\n",
+        "Large swarms (N = 10,000 to 100,000 agents, M = 100 to 1,000 obstacles) and ORCA "
+        "against `pyrvo` are not benchmarked yet. Sensing, the laws and the ORCA neighbour "
+        "search are dense in N x M and N x N; they need spatial indexing first (issue 5).\n",
     ]
     out = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
     text = "\n".join(parts)
