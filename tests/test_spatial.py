@@ -1,0 +1,72 @@
+"""The KD-tree neighbour search against the dense reference (reformation.spatial)."""
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from reformation.spatial import (
+    nearest_distance, nearest_distance_dense, pairs_within, pairs_within_dense, self_pairs_within,
+    self_pairs_within_dense, use_tree,
+)
+
+
+def _same(p, q):
+    for name in ("episode", "i", "j", "distance"):
+        np.testing.assert_array_equal(getattr(p, name), getattr(q, name), err_msg=name)
+
+
+def _lattice_points(rng, B, n, spacing=0.5):
+    """Points on a coarse lattice: many distances exactly equal, and exactly on the radius."""
+    return rng.integers(0, 6, (B, n, 2)) * spacing
+
+
+@pytest.mark.parametrize("seed", range(5))
+@pytest.mark.parametrize("B,na,nb", [(1, 30, 7), (3, 12, 40), (2, 1, 1), (2, 0, 5), (1, 5, 0)])
+def test_pairs_within_tree_equals_dense(seed, B, na, nb):
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(-3, 3, (B, na, 2)), rng.uniform(-3, 3, (B, nb, 2))
+    _same(pairs_within(a, b, 1.0, mode="tree"), pairs_within_dense(a, b, 1.0))
+
+
+def test_pairs_exactly_on_the_radius_and_coincident_points():
+    rng = np.random.default_rng(1)
+    a, b = _lattice_points(rng, 2, 40), _lattice_points(rng, 2, 25)
+    for r in (0.0, 0.5, 1.0, np.hypot(0.5, 0.5), 1.5):
+        ref = pairs_within_dense(a, b, r)
+        _same(pairs_within(a, b, r, mode="tree"), ref)
+        _same(self_pairs_within(a, r, mode="tree"), self_pairs_within_dense(a, r))
+    # the boundary is in: two points 0.5 apart are a pair at radius 0.5
+    assert len(pairs_within(np.zeros((1, 1, 2)), np.array([[[0.5, 0.0]]]), 0.5, mode="tree")) == 1
+
+
+def test_hand_computed_pairs():
+    a = np.array([[[0.0, 0.0], [3.0, 0.0]]])
+    b = np.array([[[0.0, 0.9], [3.0, 1.1], [2.5, 0.0]]])
+    p = pairs_within(a, b, 1.0, mode="tree")
+    assert list(zip(p.i.tolist(), p.j.tolist())) == [(0, 0), (1, 2)]
+    np.testing.assert_allclose(p.distance, [0.9, 0.5])
+    np.testing.assert_allclose(nearest_distance(a, b, mode="tree"), [[0.9, 0.5]])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(1, 3), st.integers(0, 25), st.integers(0, 25), st.floats(0.0, 3.0), st.integers(0, 2**31))
+def test_property_tree_equals_dense(B, na, nb, r, seed):
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(-2, 2, (B, na, 2)), rng.uniform(-2, 2, (B, nb, 2))
+    _same(pairs_within(a, b, r, mode="tree"), pairs_within_dense(a, b, r))
+    _same(self_pairs_within(a, r, mode="tree"), self_pairs_within_dense(a, r))
+    np.testing.assert_array_equal(nearest_distance(a, b, mode="tree"), nearest_distance_dense(a, b))
+
+
+def test_pairs_are_sorted_by_episode_then_indices():
+    rng = np.random.default_rng(3)
+    a, b = rng.uniform(-1, 1, (3, 50, 2)), rng.uniform(-1, 1, (3, 20, 2))
+    p = pairs_within(a, b, 0.7, mode="tree")
+    key = p.key(50, 20)
+    assert np.all(np.diff(key) > 0)
+
+
+def test_auto_picks_the_tree_only_when_large():
+    assert not use_tree("auto", 5, 1)
+    assert use_tree("auto", 10_000, 100)
+    assert use_tree("tree", 1, 1) and not use_tree("dense", 10**6, 10**6)
