@@ -40,8 +40,9 @@ class Randomization:
 
 
 class EpisodeStreams:
-    """One generator per episode behind the two calls the simulator makes,
-    ``random(shape)`` and ``normal(loc, scale, size)``, with ``shape[0]`` the batch axis."""
+    """One generator per episode behind the calls the simulator makes: ``random(shape)`` and
+    ``normal(loc, scale, size)`` with ``shape[0]`` the batch axis, and ``ragged`` for a
+    different number of draws in each episode."""
 
     def __init__(self, generators: list[np.random.Generator]):
         self.generators = generators
@@ -59,6 +60,13 @@ class EpisodeStreams:
     def normal(self, loc=0.0, scale=1.0, size=None) -> np.ndarray:
         tail = self._split(size)
         return np.stack([g.normal(loc, scale, tail) for g in self.generators])
+
+    def ragged(self, method: str, counts, tail=(), **kw) -> np.ndarray:
+        """``counts[b]`` draws of shape ``tail`` from episode ``b``'s stream, concatenated."""
+        if len(counts) != len(self.generators):
+            raise ValueError(f"counts must have one entry per episode ({len(self.generators)}); got {len(counts)}")
+        parts = [getattr(g, method)(size=(int(c), *tail), **kw) for g, c in zip(self.generators, counts)]
+        return np.concatenate(parts) if parts else np.zeros((0, *tail))
 
 
 def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,

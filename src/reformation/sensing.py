@@ -62,6 +62,30 @@ def init_sensing(batch: int, n_agents: int, n_obstacles: int) -> SensingState:
     )
 
 
+def _draws(rng, method: str, counts: np.ndarray, tail: tuple, **kw) -> np.ndarray:
+    """``counts[b]`` draws of shape ``tail`` for each episode ``b``, concatenated in episode
+    order: from each episode's own stream under :class:`reformation.episodes.EpisodeStreams`,
+    else from ``rng`` in one call (the same numbers as one call per episode in turn)."""
+    if hasattr(rng, "ragged"):
+        return rng.ragged(method, counts, tail, **kw)
+    return getattr(rng, method)(size=(int(counts.sum()), *tail), **kw)
+
+
+def _measure(obstacle_pos, episode, obstacle, noise_std, rng, missed_probability, batch):
+    """Measured positions ``(P, 2)`` and the missed mask ``(P,)`` of the in-range pairs, in
+    (episode, agent, obstacle) order. Noise and misses are drawn for in-range pairs only, so
+    the dense and the pair path draw the same numbers."""
+    measured = obstacle_pos[episode, obstacle]
+    counts = np.bincount(episode, minlength=batch)
+    if noise_std > 0:
+        measured = measured + _draws(rng, "normal", counts, (2,), loc=0.0, scale=noise_std)
+    if missed_probability > 0:
+        missed = _draws(rng, "random", counts, ()) < missed_probability
+    else:
+        missed = np.zeros(len(episode), bool)
+    return measured, missed
+
+
 def sample(
     state: SensingState,
     agent_pos: np.ndarray,
@@ -74,16 +98,14 @@ def sample(
     missed_probability: float = 0.0,
 ) -> SensingState:
     """One sampling instant: measure the obstacles in range and update eq. (3)."""
-    measured = np.broadcast_to(obstacle_pos[:, None], state.sample_pos.shape)
-    if noise_std > 0:
-        measured = measured + rng.normal(0.0, noise_std, size=measured.shape)
     in_range = norm2(obstacle_pos[:, None] - agent_pos[:, :, None]) <= detection_radius
-    seen = in_range
-    if missed_probability > 0:
-        missed = rng.random(in_range.shape) < missed_probability
-        seen = in_range & ~missed
-    else:
-        missed = np.zeros(in_range.shape, bool)
+    e, _, m = np.nonzero(in_range)
+    values, missed_pairs = _measure(obstacle_pos, e, m, noise_std, rng, missed_probability, in_range.shape[0])
+    measured = np.zeros(state.sample_pos.shape)
+    measured[in_range] = values
+    missed = np.zeros(in_range.shape, bool)
+    missed[in_range] = missed_pairs
+    seen = in_range & ~missed
     elapsed = t - state.sample_time
     have_prev = (state.count >= 1) & seen & (elapsed > 0)
     fresh = np.divide(measured - state.sample_pos, elapsed[..., None], out=np.zeros(measured.shape),
