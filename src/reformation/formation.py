@@ -14,13 +14,33 @@ arc_active         (B, E) bool   real-time adjacency A'(k) restricted to arcs
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from reformation.geometry import norm2
 
 DENSE_MAX_AGENTS = 32   # formation_velocity uses dense (B, N, N) weights up to this N
 
-__all__ = ["arcs_from_adjacency", "formation_velocity", "dense_consensus_velocity", "formation_error", "scatter_add"]
+__all__ = ["arcs_from_adjacency", "formation_velocity", "dense_consensus_velocity", "formation_error", "scatter_add",
+           "ConsensusOperator", "consensus_operator"]
+
+
+@dataclass(frozen=True)
+class ConsensusOperator:
+    """``A`` as a sparse ``(N, N)`` matrix and the in-degrees, for eq. (2) in large swarms:
+    ``u = eps (A xi - D xi)`` with every arc up is one sparse product; the arcs that are
+    down are then taken back out one by one (they are few)."""
+
+    matrix: object          # scipy.sparse.csr_matrix, a_ij
+    degree: np.ndarray      # (N,) in-degree
+
+
+def consensus_operator(arcs: np.ndarray, n: int) -> ConsensusOperator:
+    from scipy.sparse import csr_matrix
+
+    w = csr_matrix((np.ones(len(arcs)), (arcs[:, 0], arcs[:, 1])), shape=(n, n))
+    return ConsensusOperator(matrix=w, degree=np.bincount(arcs[:, 0], minlength=n).astype(float))
 
 
 def arcs_from_adjacency(adjacency: np.ndarray) -> np.ndarray:
@@ -58,6 +78,7 @@ def formation_velocity(
     *,
     gain: float,
     received: np.ndarray | None = None,
+    operator: ConsensusOperator | None = None,
 ) -> np.ndarray:
     """Eq. (2) over the real-time adjacency: ``u_i = eps * sum_j a'_ij (p_j - p_i - r_ij)``.
 
@@ -65,7 +86,9 @@ def formation_velocity(
     ``xi_j - xi_i`` of the formation references ``xi = p - Delta``. ``received``
     ``(B, E, 2)``, if given, is the ``xi_j`` each arc delivered (delayed, held: see
     ``communication.py``); by default the senders' current ones. Returns a velocity
-    ``(B, N, 2)``; the explicit Euler step multiplies it by ``dt``.
+    ``(B, N, 2)``; the explicit Euler step multiplies it by ``dt``. ``operator`` (from
+    :func:`consensus_operator`, for the same ``arcs``) takes the sparse-matrix path for
+    ``N > DENSE_MAX_AGENTS`` (equal to the arc sums up to rounding: ``tests/test_formation.py``).
     """
     n = positions.shape[1]
     if arcs.shape[0] == 0:
@@ -78,9 +101,25 @@ def formation_velocity(
         w = np.zeros((positions.shape[0], n, n))
         w[:, i, j] = arc_active
         return gain * (w @ shifted - w.sum(axis=2)[..., None] * shifted)
-    sender = shifted[:, j] if received is None else received
-    term = (sender - shifted[:, i]) * arc_active[..., None]
+    if received is None and operator is not None:
+        return gain * _operator_velocity(shifted, arcs, arc_active, operator)
+    sender = np.take(shifted, j, axis=1) if received is None else received
+    term = (sender - np.take(shifted, i, axis=1)) * arc_active[..., None]
     return gain * scatter_add(term, i, n)
+
+
+def _operator_velocity(shifted, arcs, arc_active, operator):
+    """``sum_j a'_ij (xi_j - xi_i)`` as ``A xi - D xi`` minus the terms of the arcs that are down."""
+    B, n, _ = shifted.shape
+    cols = shifted.transpose(1, 0, 2).reshape(n, 2 * B)             # episodes side by side
+    out = (operator.matrix @ cols).reshape(n, B, 2).transpose(1, 0, 2) - operator.degree[None, :, None] * shifted
+    down_b, down_e = np.nonzero(~arc_active.astype(bool))
+    if down_b.size:
+        i, j = arcs[down_e, 0], arcs[down_e, 1]
+        term = shifted[down_b, j] - shifted[down_b, i]
+        flat = down_b * n + i
+        out -= np.stack([np.bincount(flat, term[:, c], minlength=B * n) for c in range(2)], axis=-1).reshape(B, n, 2)
+    return out
 
 
 def dense_consensus_velocity(xi_self: np.ndarray, xi_others: np.ndarray, admitted: np.ndarray, *, gain: float) -> np.ndarray:

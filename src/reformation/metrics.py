@@ -36,6 +36,7 @@ import numpy as np
 
 from reformation.geometry import norm2
 
+from reformation.spatial import nearest_distance, self_pairs_within, use_tree
 from reformation.topology.links import links_down
 
 __all__ = ["MetricsAccumulator"]
@@ -45,7 +46,8 @@ class MetricsAccumulator:
     """Online metrics for ``B`` episodes; ``update`` once per step, ``finalize`` at the end."""
 
     def __init__(self, *, batch, n_agents, arcs, adjacency, link_of_arc, n_links, dt,
-                 obstacle_radius, agent_radius, protection_radius, settle_tolerance, restore_tolerance):
+                 obstacle_radius, agent_radius, protection_radius, settle_tolerance, restore_tolerance,
+                 search="auto"):
         B, N, E = batch, n_agents, arcs.shape[0]
         self.arcs, self.adjacency, self.link_of_arc, self.n_links = arcs, adjacency, link_of_arc, n_links
         self.dt, self.obstacle_radius, self.agent_radius = dt, np.asarray(obstacle_radius, float), agent_radius
@@ -80,11 +82,18 @@ class MetricsAccumulator:
         self.all_up_since = np.full(B, np.nan)
         # arcs of the link model that A does not contain (none for the whitelist rule; the
         # check is on the arcs themselves, so its cost is linear in the number of links)
-        self.outside_A = adjacency[arcs[:, 0], arcs[:, 1]] == 0 if E else np.zeros(0, bool)
+        self.outside_A = (adjacency[arcs[:, 0], arcs[:, 1]] == 0 if E and adjacency is not None
+                          else np.zeros(E, bool))
         self.extra = np.zeros((B, E), bool)
         self.extra_dense = None
         self.n_agents = N
-        self.pairs_iu = np.triu_indices(N, 1)
+        # large swarms: distances through KD-trees (reformation.spatial), same values as dense
+        M = len(self.obstacle_radius)
+        self.tree_obstacles = use_tree(search, N, M)
+        self.tree_agents = use_tree(search, N, N)
+        self.pairs_iu = None if self.tree_agents else np.triu_indices(N, 1)
+        self.collision_keys = np.zeros(0, np.int64)      # (episode, agent, obstacle) in contact
+        self.agent_collision_keys = np.zeros(0, np.int64)  # (episode, i, j), i < j
         self.packets_lost = np.zeros(B, int)
         self.packets_sent = np.zeros(B, int)
         self.max_loss = np.zeros(B, int)
@@ -113,7 +122,9 @@ class MetricsAccumulator:
         B, N = error.shape
         self.steps += 1
         # clearance and collisions
-        if obstacles.shape[1]:
+        if obstacles.shape[1] and self.tree_obstacles:
+            self._obstacles_tree(positions, obstacles)
+        elif obstacles.shape[1]:
             d = norm2(positions[:, :, None] - obstacles[:, None])      # (B,N,M)
             self.min_clearance_agent = np.minimum(self.min_clearance_agent, d.min(axis=2))
             self.min_clearance = np.minimum(self.min_clearance, d.min(axis=(1, 2)))
@@ -123,7 +134,9 @@ class MetricsAccumulator:
             self.collision_steps += hit.any(axis=(1, 2))
             self.in_collision = hit
             self.protection_steps += (d <= self.protection_radius).any(axis=2)
-        if N > 1:
+        if N > 1 and self.tree_agents:
+            self._agents_tree(positions)
+        elif N > 1:
             iu = self.pairs_iu
             x, y = positions[..., 0], positions[..., 1]            # gathers on 2-D arrays are faster
             dx, dy = x[:, iu[0]] - x[:, iu[1]], y[:, iu[0]] - y[:, iu[1]]
@@ -175,6 +188,51 @@ class MetricsAccumulator:
         if self.outside_A.any():
             self.extra |= up & self.outside_A[None]
 
+    def _obstacles_tree(self, positions, obstacles):
+        """Clearance, contacts and protection time from each agent's nearest obstacle (a
+        KD-tree query); contacts need the distances of the agents nearer than the largest
+        collision radius only."""
+        B, N, M = positions.shape[0], positions.shape[1], obstacles.shape[1]
+        near = nearest_distance(positions, obstacles, mode="tree")                 # (B, N)
+        self.min_clearance_agent = np.minimum(self.min_clearance_agent, near)
+        self.min_clearance = np.minimum(self.min_clearance, near.min(axis=1))
+        self.protection_steps += near <= self.protection_radius
+        e, i = np.nonzero(near < self.obstacle_radius.max())
+        d = norm2(positions[e, i][:, None] - obstacles[e])                          # (C, M)
+        c, m = np.nonzero(d < self.obstacle_radius[None])
+        keys = (e[c] * N + i[c]) * M + m                                          # sorted
+        self._count_onsets(keys, self.collision_keys, self.collisions, N * M)
+        self.collision_steps += np.bincount(e[c], minlength=B) > 0
+        self.collision_keys = keys
+
+    def _agents_tree(self, positions):
+        """Smallest separation and agent contacts from the pairs within
+        ``max(agent_radius, smallest separation so far)``: every pair that can lower the
+        minimum or be in contact is among them (KD-tree query; the first step finds each
+        agent's nearest neighbour)."""
+        B, N = positions.shape[:2]
+        if not np.isfinite(self.min_sep).all():
+            from scipy.spatial import cKDTree
+            for b in range(B):
+                _, j = cKDTree(positions[b]).query(positions[b], k=2)
+                self.min_sep[b] = min(self.min_sep[b], norm2(positions[b, j[:, 1]] - positions[b]).min())
+        pairs = self_pairs_within(positions, max(self.agent_radius, float(self.min_sep.max())), mode="tree")
+        if len(pairs):
+            low = np.full(B, np.inf)
+            np.minimum.at(low, pairs.episode, pairs.distance)
+            self.min_sep = np.minimum(self.min_sep, low)
+        hit = pairs.distance < self.agent_radius
+        keys = pairs.key(N, N)[hit]
+        self._count_onsets(keys, self.agent_collision_keys, self.agent_collisions, N * N)
+        self.agent_collision_keys = keys
+
+    @staticmethod
+    def _count_onsets(keys, previous, counter, per_episode):
+        """Add to ``counter`` (B,) the contacts in ``keys`` that were not in ``previous``."""
+        if len(keys):
+            onset = ~np.isin(keys, previous, assume_unique=True)
+            counter += np.bincount(keys[onset] // per_episode, minlength=len(counter))
+
     def finalize(self, t_end, link_pairs) -> list[dict]:
         """One metrics dict per episode (plain Python types, JSON-ready)."""
         out = []
@@ -189,16 +247,20 @@ class MetricsAccumulator:
             rec = None
             if not np.isnan(first) and arcs_down == 0:
                 rec = float(self.all_up_since[b] - first)
-            link_events = {}
-            for k, name in enumerate(pairs_txt):
-                arcs_k = self.link_of_arc == k
-                link_events[name] = {
+            # per-link sums of the arcs' events (bincount: linear in the number of arcs)
+            arc_breaks = np.bincount(self.link_of_arc, self.breaks[b], minlength=self.n_links)
+            arc_recoveries = np.bincount(self.link_of_arc, self.recoveries[b], minlength=self.n_links)
+            down = self.prev_link_down[b] if self.prev_up is not None else np.zeros(self.n_links, bool)
+            link_events = {
+                name: {
                     "breaks": int(self.link_breaks[b, k]),
-                    "arc_breaks": int(self.breaks[b, arcs_k].sum()),
-                    "arc_recoveries": int(self.recoveries[b, arcs_k].sum()),
+                    "arc_breaks": int(arc_breaks[k]),
+                    "arc_recoveries": int(arc_recoveries[k]),
                     "transient_breaks": int(self.link_transient_breaks[b, k]),
-                    "down_at_end": bool(self.prev_link_down[b, k]) if self.prev_up is not None else False,
+                    "down_at_end": bool(down[k]),
                 }
+                for k, name in enumerate(pairs_txt)
+            }
             restored = final_error <= self.restore_tol and arcs_down == 0
             within = self.within_since[b]
             out.append({

@@ -48,6 +48,9 @@ class SimulationConfig:
     seed: int = _f(0, number(ge=0, integer=True), "seed of every random draw")
     allow_unstable: bool = _f(False, boolean, "run even if gain*dt violates the stability bound")
     record_every: int = _f(1, number(ge=1, integer=True), "keep every k-th step in the trajectory")
+    neighbor_search: str = _f("auto", one_of("auto", "dense", "tree"),
+                              "agent-obstacle and agent-agent pairs: KD-tree or all distances (same results); "
+                              "auto: the tree for large swarms")
 
     @property
     def steps(self) -> int:
@@ -59,6 +62,8 @@ def _adjacency(field_name, value):
 
     if not isinstance(value, (list, tuple, np.ndarray)):
         raise InputError(f"{field_name} must be a matrix of 0/1 rows; got {value!r}")
+    if len(value) == 0:
+        return ()                  # not given (formation.arcs may be); validate() checks the pair
     try:
         mat = validate_adjacency(np.asarray(value, dtype=float), field=field_name)
     except InputError:
@@ -66,6 +71,28 @@ def _adjacency(field_name, value):
     except (TypeError, ValueError):            # ragged rows, strings: NumPy's own errors
         raise InputError(f"{field_name} must be a matrix of 0/1 rows; got {value!r}") from None
     return tuple(tuple(int(x) for x in row) for row in mat)
+
+
+def _arcs(field_name, value):
+    if not isinstance(value, (list, tuple, np.ndarray)):
+        raise InputError(f"{field_name} must be a list of [receiver, sender] pairs; got {value!r}")
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1, 2) if len(value) else np.zeros((0, 2))
+    except (TypeError, ValueError):
+        raise InputError(f"{field_name} must be a list of [receiver, sender] pairs; got {value!r}") from None
+    if len(value) and np.asarray(value, dtype=object).shape != (len(value), 2):
+        raise InputError(f"{field_name} must be a list of [receiver, sender] pairs; got {value!r}")
+    if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)) or np.any(arr < 1):
+        bad = next(tuple(r) for r in arr.tolist() if not all(math.isfinite(x) and x == round(x) and x >= 1 for x in r))
+        raise InputError(f"{field_name} entries must be agent numbers >= 1 (numbered from 1); got {bad}")
+    arr = arr.astype(np.int64)
+    loops = arr[:, 0] == arr[:, 1]
+    if loops.any():
+        raise InputError(f"{field_name} must have no self-loop [i, i]; got {arr[loops][0].tolist()}")
+    if len(np.unique(arr, axis=0)) != len(arr):
+        u, c = np.unique(arr, axis=0, return_counts=True)
+        raise InputError(f"{field_name} must list each arc once; got {u[c > 1][0].tolist()} more than once")
+    return tuple(tuple(int(x) for x in r) for r in arr)
 
 
 @dataclass(frozen=True)
@@ -88,11 +115,28 @@ class AgentsConfig:
 class FormationConfig:
     gain: float = _f(1.0, _POS, "epsilon of eq. (2), 1/s")
     adjacency: tuple = _f((), _adjacency, "a_ij = 1: agent j sends to agent i")
+    arcs: tuple = _f((), _arcs, "instead of adjacency, for large swarms: [i, j] = agent j sends to agent i, from 1")
     feedforward: bool = _f(False, boolean, "broadcast the leader's reference velocity to followers")
 
     @property
     def matrix(self) -> np.ndarray:
+        """The dense adjacency ``(N, N)``; built from ``arcs`` when those are given."""
+        if self.arcs and not self.adjacency:
+            a = self.arc_array()
+            n = int(a.max()) + 1
+            m = np.zeros((n, n), np.int8)
+            m[a[:, 0], a[:, 1]] = 1
+            return m
         return np.asarray(self.adjacency, dtype=np.int8)
+
+    def arc_array(self) -> np.ndarray:
+        """Arcs ``(E, 2)`` of ``(receiver, sender)``, 0-based, sorted row-major (as
+        :func:`reformation.formation.arcs_from_adjacency` gives them)."""
+        if self.adjacency:
+            i, j = np.nonzero(np.asarray(self.adjacency))
+            return np.stack([i, j], axis=1).astype(np.intp)
+        a = np.asarray(self.arcs, dtype=np.intp).reshape(-1, 2) - 1
+        return a[np.lexsort((a[:, 1], a[:, 0]))]
 
 
 @dataclass(frozen=True)
@@ -273,9 +317,16 @@ def validate(s: Scenario) -> Scenario:
         raise InputError(f"agents.offsets must have one [x, y] per agent ({n}); got {len(s.agents.offsets)}")
     if not 1 <= s.agents.leader <= n:
         raise InputError(f"agents.leader must be between 1 and {n}; got {s.agents.leader}")
-    A = s.formation.matrix
-    if A.shape != (n, n):
-        raise InputError(f"formation.adjacency must be {n} x {n} (one row per agent); got shape {A.shape}")
+    if s.formation.adjacency and s.formation.arcs:
+        raise InputError("formation must give either adjacency or arcs, not both; got both")
+    if s.formation.arcs:
+        top = int(np.asarray(s.formation.arcs).max())
+        if top > n:
+            raise InputError(f"formation.arcs entries must be agent numbers between 1 and {n}; got {top}")
+    else:
+        A = s.formation.matrix
+        if A.shape != (n, n):
+            raise InputError(f"formation.adjacency must be {n} x {n} (one row per agent); got shape {A.shape}")
     ratio = s.sensing.sampling_period / s.simulation.dt
     if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise InputError(
@@ -331,7 +382,14 @@ def _check_leader(s: Scenario) -> None:
             f"{ld.tracking_gain} * {s.simulation.dt} (set simulation.allow_unstable = true to run it anyway)")
 
 
+# Above this many agents the dense checks (reachability through networkx, the exact spectral
+# bound through a dense eigenvalue solve) give way to sparse ones.
+DENSE_CHECK_MAX_AGENTS = 1000
+
+
 def _check_stability(s: Scenario) -> None:
+    if s.agents.count > DENSE_CHECK_MAX_AGENTS:
+        return _check_stability_sparse(s)
     from reformation.topology.resilience import min_arc_cut, reaches_all, step_bound_spectral
 
     A, root = s.formation.matrix, s.agents.leader_index
@@ -347,6 +405,34 @@ def _check_stability(s: Scenario) -> None:
             f"formation.gain * simulation.dt must be < {bound:.6g} (exact spectral bound of the grounded "
             f"Laplacian of A) for a stable Euler step; got {s.formation.gain} * {s.simulation.dt} = {h:.6g} "
             f"(set simulation.allow_unstable = true to run it anyway)")
+
+
+def _check_stability_sparse(s: Scenario) -> None:
+    """The checks of :func:`_check_stability` for a large swarm, on the arc list: reachability
+    by breadth-first search, and Gershgorin's sufficient step bound ``gain * dt < 1 / d_max``
+    (``d_max`` the largest in-degree). Every eigenvalue of the Laplacian lies in a disc of
+    centre and radius ``d_i``, which ``1 - h lambda`` maps inside the unit disc, touching it only
+    at ``lambda = 0`` when ``h d_i < 1``; the exact bound can be larger."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+
+    n, root = s.agents.count, s.agents.leader_index
+    arcs = s.formation.arc_array()
+    g = coo_matrix((np.ones(len(arcs)), (arcs[:, 1], arcs[:, 0])), shape=(n, n)).tocsr()   # sender -> receiver
+    reached = np.zeros(n, bool)
+    reached[breadth_first_order(g, root, directed=True, return_predecessors=False)] = True
+    if not reached.all():
+        missing = (np.flatnonzero(~reached)[:10] + 1).tolist()
+        raise InputError(
+            f"formation.arcs must let the leader (agent {root + 1}) reach every agent along arcs of A; "
+            f"got no path to {int((~reached).sum())} agents, first {missing}")
+    h = s.formation.gain * s.simulation.dt
+    d_max = int(np.bincount(arcs[:, 0], minlength=n).max()) if len(arcs) else 0
+    if d_max and not h * d_max < 1 and not s.simulation.allow_unstable:
+        raise InputError(
+            f"formation.gain * simulation.dt must be < {1 / d_max:.6g} (Gershgorin bound 1 / max in-degree, "
+            f"used above {DENSE_CHECK_MAX_AGENTS} agents) for a stable Euler step; got {s.formation.gain} * "
+            f"{s.simulation.dt} = {h:.6g} (set simulation.allow_unstable = true to run it anyway)")
 
 
 # --- files ---------------------------------------------------------------------------

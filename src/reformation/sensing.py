@@ -28,7 +28,8 @@ import numpy as np
 
 from reformation.geometry import norm2
 
-__all__ = ["SensingState", "Perception", "init_sensing", "sample", "perceive", "oracle"]
+__all__ = ["SensingState", "Perception", "init_sensing", "sample", "perceive", "oracle",
+           "PairSensingState", "PairPerception", "init_pair_sensing", "sample_pairs", "perceive_pairs", "oracle_pairs"]
 
 
 @dataclass(frozen=True)
@@ -130,3 +131,153 @@ def oracle(agent_pos: np.ndarray, obstacle_pos: np.ndarray, obstacle_vel: np.nda
     position = np.broadcast_to(obstacle_pos[:, None], shape)
     known = norm2(position - agent_pos[:, :, None]) <= detection_radius
     return Perception(position=position, velocity=np.broadcast_to(obstacle_vel[:, None], shape), known=known)
+
+
+# --- pair-keyed sensing for large swarms -----------------------------------------------
+#
+# The same model as above with state kept only for the (episode, agent, obstacle) pairs in
+# range at the last sample, keyed by ``(episode * N + agent) * M + obstacle`` and sorted.
+# A pair out of range has count 0 in the dense state, which is what leaving it out means, so
+# both paths give the same perception (tests/test_sensing_pairs.py); the pairs come from the
+# KD-tree search of :mod:`reformation.spatial`.
+
+
+@dataclass(frozen=True)
+class PairSensingState:
+    """Sensing state of the pairs in range at the last sample, sorted by ``key``."""
+
+    shape: tuple                  # (B, N, M)
+    key: np.ndarray               # (P,) int64
+    sample_pos: np.ndarray        # (P, 2)
+    sample_time: np.ndarray       # (P,)
+    velocity: np.ndarray          # (P, 2)
+    count: np.ndarray             # (P,) int8
+
+
+@dataclass(frozen=True)
+class PairPerception:
+    """The known (agent, obstacle) pairs: ``episode``, ``agent``, ``obstacle`` ``(P,)`` and the
+    believed obstacle ``position`` and ``velocity`` ``(P, 2)``, sorted by (episode, agent,
+    obstacle). ``shape`` is ``(B, N, M)``.
+
+    Laws that define ``pair_push`` work on the pairs directly; :meth:`padded` gives the
+    ``(B, N, K)`` :class:`Perception` (``K`` the most obstacles any agent knows) to the others.
+    """
+
+    shape: tuple
+    episode: np.ndarray
+    agent: np.ndarray
+    obstacle: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+
+    @property
+    def flat_agent(self) -> np.ndarray:
+        """``episode * N + agent``: the row of each pair in a ``(B * N, ...)`` agent array."""
+        return self.episode * self.shape[1] + self.agent
+
+    def gather(self, agent_values: np.ndarray) -> np.ndarray:
+        """``agent_values`` ``(B, N, ...)`` at each pair's agent: ``(P, ...)``."""
+        B, N = self.shape[:2]
+        return agent_values.reshape(B * N, *agent_values.shape[2:])[self.flat_agent]
+
+    def scatter_sum(self, values: np.ndarray) -> np.ndarray:
+        """Per-agent sums ``(B, N, 2)`` of per-pair vectors ``values`` ``(P, 2)``, in pair order."""
+        B, N = self.shape[:2]
+        flat = self.flat_agent
+        out = np.stack([np.bincount(flat, values[:, c], minlength=B * N) for c in range(2)], axis=-1)
+        return out.reshape(B, N, 2)
+
+    def dense(self) -> Perception:
+        """The ``(B, N, M)`` :class:`Perception` (zeros where not known)."""
+        B, N, M = self.shape
+        pos, vel = np.zeros((B, N, M, 2)), np.zeros((B, N, M, 2))
+        known = np.zeros((B, N, M), bool)
+        pos[self.episode, self.agent, self.obstacle] = self.position
+        vel[self.episode, self.agent, self.obstacle] = self.velocity
+        known[self.episode, self.agent, self.obstacle] = True
+        return Perception(position=pos, velocity=vel, known=known)
+
+    def padded(self) -> Perception:
+        """A ``(B, N, K)`` :class:`Perception`: each agent's known obstacles in obstacle order,
+        padded with ``known = False``; ``K`` is the most any agent knows."""
+        B, N, _ = self.shape
+        flat = self.flat_agent
+        counts = np.bincount(flat, minlength=B * N)
+        K = int(counts.max()) if len(flat) else 0
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        slot = np.arange(len(flat)) - starts[flat]
+        pos, vel = np.zeros((B * N, K, 2)), np.zeros((B * N, K, 2))
+        known = np.zeros((B * N, K), bool)
+        pos[flat, slot], vel[flat, slot], known[flat, slot] = self.position, self.velocity, True
+        return Perception(position=pos.reshape(B, N, K, 2), velocity=vel.reshape(B, N, K, 2),
+                          known=known.reshape(B, N, K))
+
+
+def init_pair_sensing(batch: int, n_agents: int, n_obstacles: int) -> PairSensingState:
+    z = np.zeros(0)
+    return PairSensingState(shape=(batch, n_agents, n_obstacles), key=np.zeros(0, np.int64),
+                            sample_pos=np.zeros((0, 2)), sample_time=z, velocity=np.zeros((0, 2)),
+                            count=np.zeros(0, np.int8))
+
+
+def _split_key(key: np.ndarray, shape: tuple):
+    _, N, M = shape
+    flat, obstacle = np.divmod(key, M)
+    episode, agent = np.divmod(flat, N)
+    return episode, agent, obstacle
+
+
+def sample_pairs(state: PairSensingState, agent_pos: np.ndarray, obstacle_pos: np.ndarray, t: float, *,
+                 detection_radius: float, noise_std: float, rng, missed_probability: float = 0.0,
+                 search: str = "tree") -> PairSensingState:
+    """:func:`sample` on the pairs in range (found by ``search``, see
+    :func:`reformation.spatial.pairs_within`)."""
+    from reformation.spatial import pairs_within
+
+    B, N, M = state.shape
+    pairs = pairs_within(agent_pos, obstacle_pos, detection_radius, mode=search)
+    key = pairs.key(N, M)
+    measured, missed = _measure(obstacle_pos, pairs.episode, pairs.j, noise_std, rng, missed_probability, B)
+    seen = ~missed
+    at = np.searchsorted(state.key, key)
+    found = at < len(state.key)
+    found[found] = state.key[at[found]] == key[found]
+    src = np.where(found, at, 0)
+    old_count = np.where(found, state.count[src] if len(state.key) else 0, 0)
+    old_pos = np.where(found[:, None], state.sample_pos[src] if len(state.key) else 0.0, 0.0)
+    old_time = np.where(found, state.sample_time[src] if len(state.key) else 0.0, 0.0)
+    old_vel = np.where(found[:, None], state.velocity[src] if len(state.key) else 0.0, 0.0)
+    elapsed = t - old_time
+    have_prev = (old_count >= 1) & seen & (elapsed > 0)
+    fresh = np.divide(measured - old_pos, elapsed[:, None], out=np.zeros(measured.shape),
+                      where=have_prev[:, None])                              # eq. (3)
+    return PairSensingState(
+        shape=state.shape, key=key,
+        sample_pos=np.where(seen[:, None], measured, old_pos),
+        sample_time=np.where(seen, t, old_time),
+        velocity=np.where(have_prev[:, None], fresh, old_vel),
+        count=np.where(seen, np.minimum(old_count + 1, 2), old_count).astype(np.int8),
+    )
+
+
+def perceive_pairs(state: PairSensingState, t: float) -> PairPerception:
+    """:func:`perceive` on the pairs: the known ones (two samples in a row)."""
+    known = state.count >= 2
+    key = state.key[known]
+    e, i, m = _split_key(key, state.shape)
+    position = state.sample_pos[known] + state.velocity[known] * (t - state.sample_time[known])[:, None]
+    return PairPerception(shape=state.shape, episode=e, agent=i, obstacle=m, position=position,
+                          velocity=state.velocity[known])
+
+
+def oracle_pairs(agent_pos: np.ndarray, obstacle_pos: np.ndarray, obstacle_vel: np.ndarray, *,
+                 detection_radius: float, search: str = "tree") -> PairPerception:
+    """:func:`oracle` on the pairs within the detection radius."""
+    from reformation.spatial import pairs_within
+
+    pairs = pairs_within(agent_pos, obstacle_pos, detection_radius, mode=search)
+    shape = (agent_pos.shape[0], agent_pos.shape[1], obstacle_pos.shape[1])
+    return PairPerception(shape=shape, episode=pairs.episode, agent=pairs.i, obstacle=pairs.j,
+                          position=obstacle_pos[pairs.episode, pairs.j],
+                          velocity=obstacle_vel[pairs.episode, pairs.j])

@@ -21,9 +21,14 @@ from reformation.geometry import norm2
 
 from reformation import sensing as sensing_mod
 from reformation.communication import CommState, deliver, init_comm
-from reformation.formation import arcs_from_adjacency, dense_consensus_velocity, formation_error, formation_velocity
+from reformation.avoidance import apply_law
+from reformation.formation import (
+    DENSE_MAX_AGENTS, ConsensusOperator, consensus_operator, dense_consensus_velocity, formation_error,
+    formation_velocity,
+)
 from reformation.metrics import MetricsAccumulator
-from reformation.scenario import Scenario, validate
+from reformation.scenario import DENSE_CHECK_MAX_AGENTS, Scenario, validate
+from reformation.spatial import use_tree
 from reformation.topology.links import LinkState, init_links, link_pairs, update_links
 from reformation.trajectories import Tracks, evaluate, make_tracks
 
@@ -48,10 +53,12 @@ class Model:
     link_of_arc: np.ndarray       # (E,)
     intruders: Tracks             # I tracks
     forged_offset: np.ndarray     # (I, 2)
-    in_A: np.ndarray              # (N, N + I) bool: receiver i admits sender k under the whitelist
+    in_A: np.ndarray | None       # (N, N + I) bool: receiver i admits sender k under the whitelist
     stop_moving_time: np.ndarray  # (N,) inf where the agent never fails
     stop_transmitting_time: np.ndarray  # (N,)
     ideal_links: bool             # no loss, no delay, nobody stops transmitting
+    pair_sensing: bool            # sensing state keyed by (agent, obstacle) pair, pairs from a KD-tree
+    consensus: ConsensusOperator | None   # sparse A for eq. (2) in large swarms
 
 
 @dataclass(frozen=True)
@@ -72,7 +79,7 @@ class StepInfo:
     nominal: np.ndarray           # (B, N, 2)
     u_obs: np.ndarray             # (B, N, 2)
     velocity: np.ndarray          # (B, N, 2)
-    perception: sensing_mod.Perception
+    perception: sensing_mod.Perception | sensing_mod.PairPerception
     lost: np.ndarray              # (B, E) in range but the packet was lost
     silent: np.ndarray            # (B, E) in range but the sender had stopped transmitting
     admitted_extra: np.ndarray | None   # (B, N, N + I) senders admitted outside A, if checked
@@ -98,11 +105,13 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
     """Arrays of ``scenario`` for ``batch`` episodes; ``obstacle_specs`` (track dicts whose
     values may carry a leading batch axis) replace the scenario's obstacle tracks."""
     s = validate(scenario)
-    arcs = arcs_from_adjacency(s.formation.matrix)
+    arcs = s.formation.arc_array()
     pairs, link_of_arc = link_pairs(arcs)
     n = s.agents.count
-    in_A = np.zeros((n, n + len(s.intruders)), bool)
-    in_A[:, :n] = s.formation.matrix.astype(bool)
+    in_A = None                   # dense; only the admission check of intruders and open trust needs it
+    if s.intruders or s.topology.trust == "open":
+        in_A = np.zeros((n, n + len(s.intruders)), bool)
+        in_A[arcs[:, 0], arcs[:, 1]] = True
     fail = {mode: np.full(n, np.inf) for mode in ("stop_moving", "stop_transmitting")}
     for f in s.failures:
         fail[f.mode][f.agent - 1] = min(fail[f.mode][f.agent - 1], f.time)
@@ -119,6 +128,8 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
         in_A=in_A, stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
         ideal_links=(s.faults.loss_model == "none" and s.faults.delay_steps == 0
                      and not np.isfinite(fail["stop_transmitting"]).any()),
+        pair_sensing=use_tree(s.simulation.neighbor_search, n, len(s.obstacles)),
+        consensus=consensus_operator(arcs, n) if n > DENSE_MAX_AGENTS else None,
     )
 
 
@@ -130,7 +141,8 @@ def initial_state(model: Model, positions: np.ndarray | None = None) -> SimState
     return SimState(
         k=0, positions=positions,
         links=init_links(positions, model.arcs, comm_range=model.scenario.topology.comm_range),
-        sensing=sensing_mod.init_sensing(B, N, model.obstacles.count),
+        sensing=(sensing_mod.init_pair_sensing if model.pair_sensing else sensing_mod.init_sensing)(
+            B, N, model.obstacles.count),
         comm=init_comm(positions - model.offsets[None], model.arcs.shape[0],
                        delay_steps=model.scenario.faults.delay_steps),
     )
@@ -143,16 +155,23 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
     p = state.positions
     obs_pos, obs_vel = evaluate(model.obstacles, t)
     links = update_links(state.links, p, model.arcs, comm_range=s.topology.comm_range,
-                         hysteresis=s.topology.hysteresis, dwell_steps=model.dwell_steps)
+                         hysteresis=s.topology.hysteresis, dwell_steps=model.dwell_steps,
+                         pairs=model.link_pairs, link_of_arc=model.link_of_arc)
     sens = state.sensing
-    if s.sensing.mode == "oracle":
-        perception = sensing_mod.oracle(p, obs_pos, obs_vel, detection_radius=s.sensing.detection_radius)
+    R = s.sensing.detection_radius
+    if s.sensing.mode == "oracle" and model.pair_sensing:
+        perception = sensing_mod.oracle_pairs(p, obs_pos, obs_vel, detection_radius=R, search="tree")
+    elif s.sensing.mode == "oracle":
+        perception = sensing_mod.oracle(p, obs_pos, obs_vel, detection_radius=R)
     else:
         if state.k % model.sample_every == 0:
-            sens = sensing_mod.sample(sens, p, obs_pos, t, detection_radius=s.sensing.detection_radius,
-                                      noise_std=s.sensing.noise_std, rng=rng,
-                                      missed_probability=s.faults.missed_sample_probability)
-        perception = sensing_mod.perceive(sens, t)
+            kw = dict(detection_radius=R, noise_std=s.sensing.noise_std, rng=rng,
+                      missed_probability=s.faults.missed_sample_probability)
+            if model.pair_sensing:
+                sens = sensing_mod.sample_pairs(sens, p, obs_pos, t, search="tree", **kw)
+            else:
+                sens = sensing_mod.sample(sens, p, obs_pos, t, **kw)
+        perception = (sensing_mod.perceive_pairs if model.pair_sensing else sensing_mod.perceive)(sens, t)
     xi = p - model.offsets[None]
     transmitting = np.broadcast_to(t < model.stop_transmitting_time, p.shape[:2])
     if model.ideal_links:            # no loss, delay or silent sender: every arc in range delivers xi_j(k)
@@ -161,7 +180,8 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
     else:
         comm, delivery = deliver(state.comm, xi, links.up, transmitting, model.arcs, s.faults, rng)
         active, received, lost, silent = delivery.active, delivery.value, delivery.lost, delivery.silent
-    nominal = formation_velocity(p, model.offsets, model.arcs, active, gain=s.formation.gain, received=received)
+    nominal = formation_velocity(p, model.offsets, model.arcs, active, gain=s.formation.gain, received=received,
+                                 operator=model.consensus)
     admitted_extra = None
     if model.intruders.count or s.topology.trust == "open":
         admitted_extra = _admit_extra(model, p, xi, transmitting, t)
@@ -175,10 +195,7 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
         nominal[:, model.leader] += drive - ref_vel[:, 0]
     else:
         nominal[:, model.leader] += drive
-    if hasattr(model.law, "push_with_status"):
-        u_obs, infeasible = model.law.push_with_status(p, nominal, perception)
-    else:
-        u_obs, infeasible = model.law(p, nominal, perception), None
+    u_obs, infeasible = apply_law(model.law, p, nominal, perception)
     velocity = nominal + u_obs
     velocity = np.where((t >= model.stop_moving_time)[None, :, None], 0.0, velocity)
     nxt = SimState(k=state.k + 1, positions=p + model.dt * velocity, links=links, sensing=sens, comm=comm)
@@ -244,7 +261,9 @@ def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarra
     B, N, _ = state.positions.shape
     law = model.law
     acc = MetricsAccumulator(
-        batch=B, n_agents=N, arcs=model.arcs, adjacency=s.formation.matrix, link_of_arc=model.link_of_arc,
+        batch=B, n_agents=N, arcs=model.arcs, link_of_arc=model.link_of_arc,
+        adjacency=s.formation.matrix if N <= DENSE_CHECK_MAX_AGENTS else None,
+        search=s.simulation.neighbor_search,
         n_links=len(model.link_pairs), dt=model.dt,
         obstacle_radius=[o.collision_radius for o in s.obstacles], agent_radius=s.agents.collision_radius,
         protection_radius=getattr(law, "protection_radius", s.sensing.detection_radius),

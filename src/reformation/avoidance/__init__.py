@@ -15,6 +15,11 @@ A law that can fail to find a safe command (a QP or LP that is infeasible) also 
 ``infeasible`` ``(B, N)`` bool; the simulator counts those agent-steps in the metrics
 (``infeasible_steps``) instead of letting them pass unnoticed.
 
+For large swarms the perception may be a :class:`reformation.sensing.PairPerception` (the
+known (agent, obstacle) pairs only). A law that defines ``pair_push(agent_pos, nominal_vel,
+pairs) -> u_obs`` works on the pairs; any other law gets the padded ``(B, N, K)``
+:class:`~reformation.sensing.Perception` (:func:`apply_law` does the dispatch).
+
 Register a new law with :func:`register`; every registered law must pass
 :func:`reformation.avoidance.checker.check_law`.
 """
@@ -23,7 +28,7 @@ from __future__ import annotations
 
 from reformation.validation import InputError, build, suggest
 
-__all__ = ["register", "law_names", "law_class", "make_law", "switch_law"]
+__all__ = ["register", "law_names", "law_class", "make_law", "switch_law", "apply_law"]
 
 _REGISTRY: dict[str, type] = {}
 
@@ -54,6 +59,20 @@ def law_class(name: str) -> type:
 def make_law(name: str, params: dict | None = None, *, path: str = "avoidance"):
     """Build law ``name`` from a parameter table, validating each field."""
     return build(law_class(name), params or {}, path, context=f" for law '{name}'")
+
+
+def apply_law(law, agent_pos, nominal_vel, perception):
+    """``(u_obs, infeasible)`` of ``law`` for a dense or a pair perception; ``infeasible`` is
+    ``None`` for laws that cannot fail."""
+    from reformation.sensing import PairPerception
+
+    if isinstance(perception, PairPerception):
+        if hasattr(law, "pair_push"):
+            return law.pair_push(agent_pos, nominal_vel, perception), None
+        perception = perception.padded()
+    if hasattr(law, "push_with_status"):
+        return law.push_with_status(agent_pos, nominal_vel, perception)
+    return law(agent_pos, nominal_vel, perception), None
 
 
 def switch_law(table: dict, name: str) -> dict:

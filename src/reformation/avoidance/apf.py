@@ -154,3 +154,11 @@ class PotentialFieldLaw:
         u = repulsive_push(X, V, perception.known, gain=self.gain, influence_distance=self.influence_distance,
                            velocity_gain=self.velocity_gain).sum(axis=2)
         return cap_norm(u, self.max_speed)
+
+    def pair_push(self, agent_pos, nominal_vel, pairs):
+        """The push from a :class:`reformation.sensing.PairPerception`, known pairs only."""
+        X = pairs.gather(agent_pos) - pairs.position
+        V = pairs.gather(nominal_vel) - pairs.velocity
+        u = repulsive_push(X, V, np.ones(len(X), bool), gain=self.gain, influence_distance=self.influence_distance,
+                           velocity_gain=self.velocity_gain)
+        return cap_norm(pairs.scatter_sum(u), self.max_speed)

@@ -9,7 +9,7 @@ time: the incremental algorithms iterate over the constraint index ``k = 0..K-1`
 A line is ``(point, direction)``; the permitted half-plane lies to its left:
 ``det(direction, point - v) <= 0``.
 
-Array shapes (``A`` agents solved at once, ``K`` lines):
+Array shapes of the public functions (``A`` agents solved at once, ``K`` lines):
 
 =========  =========  ===============================================
 name       shape      meaning
@@ -20,6 +20,17 @@ valid      (A, K)     the line exists (padding is ``False``)
 result     (A, 2)     the new velocity, m/s
 fail       (A,)       index of the first line LP2 could not satisfy, K if none
 =========  =========  ===============================================
+
+Internally the kernels work on components in line-major layout, ``px, py, dx, dy, valid``
+each ``(K, A)``, so that line ``k`` of every agent is one contiguous row; the public
+functions convert. :func:`solve_orca_lp` first packs each agent's valid lines to the front
+(order kept) and drops the all-padding tail, which changes no result: LP2 and LP3 skip
+invalid lines, and the bounds of LP1 ignore them.
+
+Neighbours (:func:`neighbors`) come from a dense distance matrix for small swarms and from a
+KD-tree (``scipy.spatial.cKDTree``) above ``KDTREE_MIN_AGENTS`` agents; both give the same
+neighbours in the same order. :func:`orca_step` is RVO2's ``doStep`` (current and preferred
+velocities apart); :class:`ORCALaw` uses the same kernels with the nominal velocity as both.
 """
 
 from __future__ import annotations
@@ -31,11 +42,16 @@ import numpy as np
 from reformation.avoidance import register
 from reformation.validation import number, one_of
 
-__all__ = ["ORCALaw", "orca_lines", "linear_program2", "linear_program3", "solve_orca_lp", "neighbors"]
+__all__ = ["ORCALaw", "orca_lines", "linear_program2", "linear_program3", "solve_orca_lp", "neighbors",
+           "orca_velocity", "orca_step", "KDTREE_MIN_AGENTS"]
 
 # RVO2's RVO_EPSILON (float32, 1e-5), tightened for float64: lines whose directions have a
 # cross product at most this are treated as parallel.
 _EPS = 1e-12
+
+# neighbors(method="auto") uses the KD-tree when an episode has more agents than this
+# (benchmarks/bench_orca.py measures the crossover; see docs/laws.md).
+KDTREE_MIN_AGENTS = 64
 
 
 def _det(a, b):
@@ -46,10 +62,48 @@ def _dot(a, b):
     return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1]
 
 
-def _unit(w):
-    """``w / |w|`` and ``|w|``; the zero vector stays zero."""
-    length = np.hypot(w[..., 0], w[..., 1])
-    return w / np.where(length > 0, length, 1.0)[..., None], length
+# --- ORCA lines (RVO2 computeNewVelocity, the agent part) -------------------------------------
+
+
+def _lines_xy(rx, ry, vx, vy, cx, cy, combined_radius, time_horizon, time_step, responsibility):
+    """:func:`orca_lines` on components (arrays of one shape, or broadcastable).
+
+    Returns ``px, py, dx, dy, valid``."""
+    R = combined_radius
+    r_sq = R * R
+    dist_sq = rx * rx + ry * ry
+    collide = dist_sq <= r_sq
+    any_collide = bool(collide.any())
+    # w: the truncated-cone case uses the cut-off circle of time tau; overlapping discs use
+    # the circle of time time_step (RVO2 computes w anew there).
+    t = np.where(collide, time_step, time_horizon) if any_collide else time_horizon
+    wx = vx - rx / t
+    wy = vy - ry / t
+    w_sq = wx * wx + wy * wy
+    w_len = np.sqrt(w_sq)
+    dot1 = wx * rx + wy * ry
+    circle = (dot1 < 0) & (dot1 * dot1 > r_sq * w_sq)        # project on the cut-off circle
+    if any_collide:
+        circle |= collide
+    w_safe = np.where(w_len > 0, w_len, 1.0)
+    unit_x = wx / w_safe
+    unit_y = wy / w_safe
+    scale = R / t - w_len                                      # u = scale * unit_w
+    # Legs: project on the left leg where det(p, w) > 0, else on the right one.
+    leg = np.sqrt(np.maximum(dist_sq - r_sq, 0.0))
+    signed_leg = leg * ((rx * wy - ry * wx > 0) * 2.0 - 1.0)                   # + left, - right
+    d_safe = np.where(collide, 1.0, dist_sq) if any_collide else dist_sq
+    lx = (signed_leg * rx - R * ry) / d_safe
+    ly = (R * rx + signed_leg * ry) / d_safe
+    along = vx * lx + vy * ly                                  # u = (v . d) d - v
+    dx = np.where(circle, unit_y, lx)
+    dy = np.where(circle, -unit_x, ly)
+    ux = np.where(circle, scale * unit_x, along * lx - vx)
+    uy = np.where(circle, scale * unit_y, along * ly - vy)
+    px = cx + responsibility * ux
+    py = cy + responsibility * uy
+    valid = (~collide | (w_len > 0)) if any_collide else np.ones(np.shape(dist_sq), bool)
+    return px, py, dx, dy, valid
 
 
 def orca_lines(rel_pos, rel_vel, velocity, combined_radius, time_horizon, time_step, responsibility):
@@ -62,7 +116,7 @@ def orca_lines(rel_pos, rel_vel, velocity, combined_radius, time_horizon, time_s
     rel_vel : ndarray, shape (..., 2)
         Self minus other velocity, m/s.
     velocity : ndarray, shape (..., 2)
-        The agent's current velocity (here: its nominal velocity), m/s.
+        The agent's current velocity, m/s.
     combined_radius : float
         Sum of the two radii, m.
     time_horizon : float
@@ -80,63 +134,146 @@ def orca_lines(rel_pos, rel_vel, velocity, combined_radius, time_horizon, time_s
         False where the two discs overlap with ``rel_vel = rel_pos / time_step`` exactly
         (``w = 0``: no direction is defined; the line is dropped).
     """
-    dist_sq = _dot(rel_pos, rel_pos)
-    r_sq = combined_radius**2
-    collide = dist_sq <= r_sq
-    # No collision: the truncated velocity obstacle with cut-off circle of time tau.
-    w = rel_vel - rel_pos / time_horizon
-    unit_w, w_len = _unit(w)
-    dot1 = _dot(w, rel_pos)
-    cutoff = (dot1 < 0) & (dot1**2 > r_sq * w_len**2)
-    dir_cut = np.stack([unit_w[..., 1], -unit_w[..., 0]], axis=-1)
-    u_cut = (combined_radius / time_horizon - w_len)[..., None] * unit_w
-    leg = np.sqrt(np.maximum(dist_sq - r_sq, 0.0))
-    safe_sq = np.where(collide, 1.0, dist_sq)
-    x, y = rel_pos[..., 0], rel_pos[..., 1]
-    left = np.stack([x * leg - y * combined_radius, x * combined_radius + y * leg], axis=-1)
-    right = -np.stack([x * leg + y * combined_radius, -x * combined_radius + y * leg], axis=-1)
-    dir_leg = np.where((_det(rel_pos, w) > 0)[..., None], left, right) / safe_sq[..., None]
-    u_leg = _dot(rel_vel, dir_leg)[..., None] * dir_leg - rel_vel
-    # Collision: project on the cut-off circle of time time_step.
-    wc = rel_vel - rel_pos / time_step
-    unit_wc, wc_len = _unit(wc)
-    dir_col = np.stack([unit_wc[..., 1], -unit_wc[..., 0]], axis=-1)
-    u_col = (combined_radius / time_step - wc_len)[..., None] * unit_wc
-
-    c, k = collide[..., None], cutoff[..., None]
-    direction = np.where(c, dir_col, np.where(k, dir_cut, dir_leg))
-    u = np.where(c, u_col, np.where(k, u_cut, u_leg))
-    point = velocity + np.asarray(responsibility)[..., None] * u
-    valid = ~collide | (wc_len > 0)
-    return point, direction, valid
+    rel_pos, rel_vel, velocity = np.broadcast_arrays(np.asarray(rel_pos, float), np.asarray(rel_vel, float),
+                                                     np.asarray(velocity, float))
+    px, py, dx, dy, valid = _lines_xy(rel_pos[..., 0], rel_pos[..., 1], rel_vel[..., 0], rel_vel[..., 1],
+                                      velocity[..., 0], velocity[..., 1], combined_radius, time_horizon,
+                                      time_step, np.asarray(responsibility, float))
+    return np.stack([px, py], axis=-1), np.stack([dx, dy], axis=-1), valid
 
 
-def _linear_program1(point, direction, valid, k, radius, opt, direction_opt):
-    """RVO2 ``linearProgram1`` for line ``k`` on every row: the best point on line ``k``
-    inside the disc and the half-planes of the valid lines ``i < k``. Returns ``(ok, result)``."""
-    p, d = point[:, k], direction[:, k]
-    dot = _dot(p, d)
-    disc = dot**2 + radius**2 - _dot(p, p)
+# --- the LPs (RVO2 linearProgram1/2/3), line-major components ---------------------------------
+
+
+def _lp1(px, py, dx, dy, valid, k, radius, ox, oy, rows, direction_opt):
+    """RVO2 ``linearProgram1`` for line ``k`` on the agents ``rows``: the best point on line
+    ``k`` inside the disc and the half-planes of the valid lines ``i < k``.
+
+    ``ox, oy`` are the rows' optimisation vectors. Returns ``(ok, x, y)``."""
+    pkx, pky, dkx, dky = px[k, rows], py[k, rows], dx[k, rows], dy[k, rows]
+    dot = pkx * dkx + pky * dky
+    disc = dot * dot + radius * radius - (pkx * pkx + pky * pky)
     ok = disc >= 0                                   # else the speed disc invalidates line k
     root = np.sqrt(np.maximum(disc, 0.0))
     t_left, t_right = -dot - root, -dot + root
     if k > 0:
-        di, pi, vi = direction[:, :k], point[:, :k], valid[:, :k]
-        den = _det(d[:, None], di)
-        num = _det(di, p[:, None] - pi)
+        dix, diy = dx[:k, rows], dy[:k, rows]
+        den = dkx * diy - dky * dix                  # det(d_k, d_i)
+        num = dix * (pky - py[:k, rows]) - diy * (pkx - px[:k, rows])   # det(d_i, p_k - p_i)
         parallel = np.abs(den) <= _EPS
-        ok &= ~np.any(vi & parallel & (num < 0), axis=1)
+        vi = valid[:k, rows]
+        ok &= ~np.any(vi & parallel & (num < 0), axis=0)
         t = num / np.where(parallel, 1.0, den)
-        bounds_right = vi & ~parallel & (den >= 0)
-        bounds_left = vi & ~parallel & (den < 0)
-        t_right = np.minimum(t_right, np.min(np.where(bounds_right, t, np.inf), axis=1))
-        t_left = np.maximum(t_left, np.max(np.where(bounds_left, t, -np.inf), axis=1))
+        bounds = vi & ~parallel
+        t_right = np.minimum(t_right, np.where(bounds & (den >= 0), t, np.inf).min(axis=0))
+        t_left = np.maximum(t_left, np.where(bounds & (den < 0), t, -np.inf).max(axis=0))
         ok &= t_left <= t_right
     if direction_opt:
-        t = np.where(_dot(opt, d) > 0, t_right, t_left)
+        t = np.where(ox * dkx + oy * dky > 0, t_right, t_left)
     else:
-        t = np.clip(_dot(d, opt - p), t_left, t_right)
-    return ok, p + t[:, None] * d
+        t = np.clip(dkx * (ox - pkx) + dky * (oy - pky), t_left, t_right)
+    return ok, pkx + t * dkx, pky + t * dky
+
+
+def _lp2(px, py, dx, dy, valid, radius, ox, oy, direction_opt=False):
+    """RVO2 ``linearProgram2`` on line-major components; returns ``(x, y, fail)``."""
+    K, A = valid.shape
+    if direction_opt:
+        rx, ry = ox * radius, oy * radius
+    else:
+        speed = np.hypot(ox, oy)
+        s = np.where(speed > 0, speed, 1.0)
+        big = speed > radius
+        rx = np.where(big, ox / s * radius, ox)
+        ry = np.where(big, oy / s * radius, oy)
+    fail = np.full(A, K)
+    alive = None                                     # fail == K; None while every row is
+    for k in range(K):
+        violated = valid[k] & (dx[k] * (py[k] - ry) - dy[k] * (px[k] - rx) > 0)
+        if alive is not None:
+            violated &= alive
+        rows = np.flatnonzero(violated)
+        if rows.size == 0:
+            continue
+        ok, x, y = _lp1(px, py, dx, dy, valid, k, radius, ox[rows], oy[rows], rows, direction_opt)
+        if ok.all():
+            rx[rows], ry[rows] = x, y
+            continue
+        rx[rows[ok]], ry[rows[ok]] = x[ok], y[ok]
+        failed = rows[~ok]
+        fail[failed] = k
+        if alive is None:
+            alive = np.ones(A, bool)
+        alive[failed] = False
+    return rx, ry, fail
+
+
+def _lp3(px, py, dx, dy, valid, begin, radius, rx, ry):
+    """RVO2 ``linearProgram3`` on line-major components; returns ``(x, y)``."""
+    rx, ry = rx.copy(), ry.copy()
+    K, A = valid.shape
+    distance = np.zeros(A)
+    for i in range(K):
+        need = (i >= begin) & valid[i] & (dx[i] * (py[i] - ry) - dy[i] * (px[i] - rx) > distance)
+        rows = np.flatnonzero(need)
+        if rows.size == 0:
+            continue
+        pix, piy, dix, diy = px[i, rows], py[i, rows], dx[i, rows], dy[i, rows]
+        pjx, pjy, djx, djy, vj = px[:i, rows], py[:i, rows], dx[:i, rows], dy[:i, rows], valid[:i, rows]
+        determinant = dix * djy - diy * djx
+        parallel = np.abs(determinant) <= _EPS
+        same = parallel & (dix * djx + diy * djy > 0)          # same direction: no constraint
+        along = (djx * (piy - pjy) - djy * (pix - pjx)) / np.where(parallel, 1.0, determinant)
+        qx = np.where(parallel, 0.5 * (pix + pjx), pix + along * dix)
+        qy = np.where(parallel, 0.5 * (piy + pjy), piy + along * diy)
+        ex, ey = djx - dix, djy - diy
+        e_len = np.hypot(ex, ey)
+        e_len = np.where(e_len > 0, e_len, 1.0)
+        x, y, fail = _lp2(qx, qy, ex / e_len, ey / e_len, vj & ~same, radius, -diy, dix, direction_opt=True)
+        # fail < i "should in principle not happen" (RVO2): floating point; keep the result.
+        take = fail >= i
+        rx[rows[take]], ry[rows[take]] = x[take], y[take]
+        distance[rows] = dix * (piy - ry[rows]) - diy * (pix - rx[rows])
+    return rx, ry
+
+
+def _pack(valid, *arrays):
+    """Each column's valid lines moved to the front (order kept), the all-invalid tail cut."""
+    K, A = valid.shape
+    if K == 0 or A == 0:
+        return valid[:0], [a[:0] for a in arrays]
+    count = valid.sum(axis=0)
+    keep = int(count.max())
+    if not np.any(valid[1:] & ~valid[:-1]):                     # already a prefix in every column
+        return valid[:keep], [a[:keep] for a in arrays]
+    line, col = np.nonzero(valid)
+    rank = (np.cumsum(valid, axis=0) - 1)[line, col]
+    out_valid = np.zeros((keep, A), bool)
+    out_valid[rank, col] = True
+    out = []
+    for a in arrays:
+        o = np.zeros((keep, A))
+        o[rank, col] = a[line, col]
+        out.append(o)
+    return out_valid, out
+
+
+def _solve(px, py, dx, dy, valid, radius, ox, oy):
+    """LP2, then LP3 where LP2 failed; line-major. Returns ``(x, y, infeasible)``."""
+    valid, (px, py, dx, dy) = _pack(valid, px, py, dx, dy)
+    K = valid.shape[0]
+    rx, ry, fail = _lp2(px, py, dx, dy, valid, radius, ox, oy)
+    bad = np.flatnonzero(fail < K)
+    if bad.size:
+        rx[bad], ry[bad] = _lp3(px[:, bad], py[:, bad], dx[:, bad], dy[:, bad], valid[:, bad], fail[bad],
+                                radius, rx[bad], ry[bad])
+    return rx, ry, fail < K
+
+
+def _line_major(point, direction, valid):
+    point, direction = np.asarray(point, float), np.asarray(direction, float)
+    return (point[..., 0].T.copy(), point[..., 1].T.copy(), direction[..., 0].T.copy(),
+            direction[..., 1].T.copy(), np.asarray(valid, bool).T.copy())
 
 
 def linear_program2(point, direction, valid, radius, opt, direction_opt=False):
@@ -160,22 +297,9 @@ def linear_program2(point, direction, valid, radius, opt, direction_opt=False):
     fail : ndarray of int, shape (A,)
         First line that could not be satisfied, ``K`` if all were.
     """
-    A, K = valid.shape
-    if direction_opt:
-        result = opt * radius
-    else:
-        unit, speed = _unit(opt)
-        result = np.where((speed > radius)[:, None], unit * radius, opt)
-    fail = np.full(A, K)
-    for k in range(K):
-        violated = (fail == K) & valid[:, k] & (_det(direction[:, k], point[:, k] - result) > 0)
-        rows = np.flatnonzero(violated)
-        if rows.size == 0:
-            continue
-        ok, new = _linear_program1(point[rows], direction[rows], valid[rows], k, radius, opt[rows], direction_opt)
-        result[rows[ok]] = new[ok]
-        fail[rows[~ok]] = k
-    return result, fail
+    opt = np.asarray(opt, float)
+    x, y, fail = _lp2(*_line_major(point, direction, valid), radius, opt[:, 0], opt[:, 1], direction_opt)
+    return np.stack([x, y], axis=-1), fail
 
 
 def linear_program3(point, direction, valid, begin, radius, result):
@@ -198,73 +322,271 @@ def linear_program3(point, direction, valid, begin, radius, result):
     -------
     ndarray, shape (A, 2)
     """
-    result = result.copy()
-    A, K = valid.shape
-    distance = np.zeros(A)
-    for i in range(K):
-        need = (i >= begin) & valid[:, i] & (_det(direction[:, i], point[:, i] - result) > distance)
-        rows = np.flatnonzero(need)
-        if rows.size == 0:
-            continue
-        pi, di = point[rows, i], direction[rows, i]
-        pj, dj, vj = point[rows, :i], direction[rows, :i], valid[rows, :i]
-        determinant = _det(di[:, None], dj)
-        parallel = np.abs(determinant) <= _EPS
-        same = parallel & (_dot(di[:, None], dj) > 0)          # same direction: no constraint
-        along = _det(dj, pi[:, None] - pj) / np.where(parallel, 1.0, determinant)
-        proj_point = np.where(parallel[..., None], 0.5 * (pi[:, None] + pj), pi[:, None] + along[..., None] * di[:, None])
-        proj_dir, _ = _unit(dj - di[:, None])
-        proj_valid = vj & ~same
-        opt = np.stack([-di[:, 1], di[:, 0]], axis=-1)
-        new, fail = linear_program2(proj_point, proj_dir, proj_valid, radius, opt, direction_opt=True)
-        # fail < i "should in principle not happen" (RVO2): floating point; keep the result.
-        keep = fail < i
-        result[rows[~keep]] = new[~keep]
-        distance[rows] = _det(di, pi - result[rows])
-    return result
+    result = np.asarray(result, float)
+    x, y = _lp3(*_line_major(point, direction, valid), np.asarray(begin), radius, result[:, 0], result[:, 1])
+    return np.stack([x, y], axis=-1)
 
 
 def solve_orca_lp(point, direction, valid, radius, opt):
-    """LP2, then LP3 where LP2 is infeasible. Returns ``(velocity (A, 2), infeasible (A,))``."""
-    K = valid.shape[1]
-    result, fail = linear_program2(point, direction, valid, radius, opt)
-    bad = np.flatnonzero(fail < K)
-    if bad.size:
-        result[bad] = linear_program3(point[bad], direction[bad], valid[bad], fail[bad], radius, result[bad])
-    return result, fail < K
+    """LP2, then LP3 where LP2 is infeasible. Returns ``(velocity (A, 2), infeasible (A,))``.
+
+    Each row's valid lines are packed to the front first (order kept): the same result, less
+    work where many lines are padding."""
+    opt = np.asarray(opt, float)
+    x, y, bad = _solve(*_line_major(point, direction, valid), radius, opt[:, 0], opt[:, 1])
+    return np.stack([x, y], axis=-1), bad
 
 
-def neighbors(agent_pos, *, neighbor_distance, max_neighbors):
-    """The ``max_neighbors`` nearest other agents of the same batch element within
-    ``neighbor_distance``, nearest first.
+# --- neighbours (RVO2 computeNeighbors / KdTree::queryAgentTree) ------------------------------
 
-    Dense: an ``(B, N, N)`` distance matrix and ``np.argpartition`` (a KD-tree would scale
-    better for large swarms).
+
+def _neighbors_dense(agent_pos, k, neighbor_distance):
+    B, N, _ = agent_pos.shape
+    diff = agent_pos[:, None, :] - agent_pos[:, :, None]                # (B, i, j, 2)
+    dist_sq = _dot(diff, diff)
+    dist_sq[:, np.arange(N), np.arange(N)] = np.inf
+    # A stable sort: by distance, ties by index (an argpartition would cut a tie at the k-th
+    # neighbour arbitrarily).
+    idx = np.argsort(dist_sq, axis=2, kind="stable")[:, :, :k]
+    d = np.take_along_axis(dist_sq, idx, axis=2)
+    return idx, d < neighbor_distance**2
+
+
+def _sort_nearly_sorted(d, j):
+    """Sort each row by ``d``, then ``j``, in place, by odd-even transposition passes over
+    the rows still out of order: cheap for rows sorted but for a few local swaps."""
+    n = d.shape[1]
+    for _ in range(n):
+        out = (d[:, 1:] < d[:, :-1]) | ((d[:, 1:] == d[:, :-1]) & (j[:, 1:] < j[:, :-1]))
+        rows = np.flatnonzero(out.any(axis=1))
+        if rows.size == 0:
+            return
+        dr, jr = d[rows], j[rows]
+        for start in (0, 1):
+            a, b = slice(start, n - 1, 2), slice(start + 1, n, 2)
+            da, db, ja, jb = dr[:, a], dr[:, b], jr[:, a], jr[:, b]
+            swap = (db < da) | ((db == da) & (jb < ja))
+            dr[:, a], dr[:, b] = np.where(swap, db, da), np.where(swap, da, db)
+            jr[:, a], jr[:, b] = np.where(swap, jb, ja), np.where(swap, ja, jb)
+        d[rows], j[rows] = dr, jr
+
+
+def _neighbors_exact(tree, p, rows, tree_d, cand, want, k, neighbor_distance):
+    """The dense path's neighbours of the agents ``rows`` from the tree's candidates
+    ``(tree_d, cand)`` (``want`` asked for): their squared distances, computed as the dense
+    path does, decide and order; where a tie may reach past the last candidate, more
+    candidates are asked for. Returns ``(idx, present)`` of ``rows``."""
+    N = len(p)
+    x, y = p[:, 0], p[:, 1]
+    range_sq = neighbor_distance**2
+    idx = np.empty((len(rows), k), np.intp)
+    present = np.zeros((len(rows), k), bool)
+    at = np.arange(len(rows))                                           # rows still open
+    while True:
+        c = cand.shape[1]
+        missing = cand == N
+        me = cand == rows[:, None]
+        j = np.where(missing, rows[:, None], cand)
+        d = (x[j] - x[rows, None]) ** 2 + (y[j] - y[rows, None]) ** 2
+        d[me] = -1.0                                                    # self first,
+        d[missing] = np.inf                                             # no-one last
+        j[missing] = N
+        _sort_nearly_sorted(d, j)
+        first = me.any(axis=1).astype(np.intp)                          # skip self
+        m = min(k, c - 1)
+        cols = first[:, None] + np.arange(m)
+        d, j = np.take_along_axis(d, cols, axis=1), np.take_along_axis(j, cols, axis=1)
+        near = d < range_sq
+        # Complete if the tree's farthest candidate lies beyond every neighbour that counts
+        # (the k-th, or neighbor_distance if that is nearer); else ask for more candidates.
+        # (``c < want``: the columns cut off were empty for every agent, all within range seen.)
+        if c < want or want >= N:
+            done = np.ones(len(rows), bool)
+        else:
+            need = np.sqrt(np.minimum(d[:, -1], range_sq)) if m else np.zeros(len(rows))
+            done = tree_d[:, -1] > need * (1 + 1e-9) + 1e-300
+        idx[at[done], :m] = np.where(near[done], j[done], rows[done, None])
+        idx[at[done], m:] = rows[done, None]
+        present[at[done], :m] = near[done]
+        if done.all():
+            return idx, present
+        at, rows = at[~done], rows[~done]
+        want = min(2 * want, N)
+        tree_d, cand = tree.query(p[rows], k=want, distance_upper_bound=neighbor_distance * (1 + 1e-9))
+        tree_d, cand = tree_d.reshape(len(rows), want), cand.reshape(len(rows), want)
+
+
+def _neighbors_kdtree_one(p, k, neighbor_distance):
+    """One episode, ``p (N, 2)``: ``(idx (N, k), present (N, k))``, the dense path's result.
+
+    The tree's distances order the candidates. Where two of them (or one and
+    ``neighbor_distance``) are equal to 1e-12 (1e-9) relative, which rounding could swap,
+    :func:`_neighbors_exact` decides instead. Elsewhere a strict order of the tree's
+    distances is the strict order of the squared distances, so both paths agree."""
+    from scipy.spatial import cKDTree
+
+    N = len(p)
+    tree = cKDTree(p, leafsize=16, balanced_tree=False, compact_nodes=False)
+    want = min(k + 2, N)                       # self, k neighbours, one more to see a tie
+    tree_d, cand = tree.query(p, k=want, distance_upper_bound=neighbor_distance * (1 + 1e-9))
+    # Only the columns where some agent has a candidate (a sparse swarm needs few).
+    c = max(int(np.isfinite(tree_d).any(axis=0).sum()), 1)
+    tree_d, cand = tree_d[:, :c], cand[:, :c]
+    # Column 0 is the agent itself (the only point at distance 0 unless another coincides).
+    others, m = tree_d[:, 1:], min(k, c - 1)
+    unsure = ((others <= tree_d[:, :-1] * (1 + 1e-12)) & (others < np.inf)).any(axis=1)
+    unsure |= (np.abs(others[:, :m] - neighbor_distance) <= 1e-9 * neighbor_distance).any(axis=1)
+    self_index = np.arange(N)[:, None]
+    present = np.zeros((N, k), bool)
+    present[:, :m] = others[:, :m] < neighbor_distance
+    idx = np.broadcast_to(self_index, (N, k)).copy()
+    idx[:, :m] = np.where(present[:, :m], cand[:, 1:m + 1], self_index)
+    rows = np.flatnonzero(unsure)
+    if rows.size:
+        idx[rows], present[rows] = _neighbors_exact(tree, p, rows, tree_d[rows], cand[rows], want, k,
+                                                    neighbor_distance)
+    return idx, present
+
+
+def neighbors(agent_pos, *, neighbor_distance, max_neighbors, method="auto"):
+    """The ``max_neighbors`` nearest other agents of the same batch element strictly within
+    ``neighbor_distance`` (RVO2's ``distSq < rangeSq``), nearest first, ties by index.
 
     Parameters
     ----------
     agent_pos : ndarray, shape (B, N, 2)
+    method : {"auto", "dense", "kdtree"}
+        ``dense``: an ``(B, N, N)`` distance matrix and ``np.argpartition``. ``kdtree``: one
+        ``scipy.spatial.cKDTree`` per batch element; candidates from the tree, decided and
+        ordered by the same squared distances as the dense path, more candidates asked for
+        where a tie reaches past the last one. ``auto``: ``kdtree`` for more than
+        ``KDTREE_MIN_AGENTS`` agents. The neighbours and their order are the same.
 
     Returns
     -------
     index : ndarray of int, shape (B, N, k)
-        ``k = min(max_neighbors, N - 1)``.
+        ``k = min(max_neighbors, N - 1)``. Where ``present`` is False the index is only a
+        valid filler (dense: the next nearest agents beyond the distance; kdtree: the agent
+        itself): mask with ``present``.
     present : ndarray of bool, shape (B, N, k)
-        The neighbour is within ``neighbor_distance`` (strictly, as RVO2).
+        The neighbour is within ``neighbor_distance``; a prefix of each row.
     """
+    agent_pos = np.asarray(agent_pos, float)
     B, N, _ = agent_pos.shape
     k = min(max_neighbors, N - 1)
     if k <= 0:
         return np.zeros((B, N, 0), dtype=np.intp), np.zeros((B, N, 0), bool)
-    diff = agent_pos[:, None, :] - agent_pos[:, :, None]                # (B, i, j, 2)
-    dist_sq = _dot(diff, diff)
-    dist_sq[:, np.arange(N), np.arange(N)] = np.inf
-    idx = np.argpartition(dist_sq, k - 1, axis=2)[:, :, :k] if k < N - 1 else np.argsort(dist_sq, axis=2, kind="stable")[:, :, :k]
-    d = np.take_along_axis(dist_sq, idx, axis=2)
-    order = np.lexsort((idx, d), axis=2)                                # by distance, then index
-    idx = np.take_along_axis(idx, order, axis=2)
-    d = np.take_along_axis(d, order, axis=2)
-    return idx, d < neighbor_distance**2
+    if method == "auto":
+        method = "kdtree" if N > KDTREE_MIN_AGENTS else "dense"
+    if method == "dense":
+        return _neighbors_dense(agent_pos, k, neighbor_distance)
+    if method != "kdtree":
+        raise ValueError(f"method must be 'auto', 'dense' or 'kdtree'; got {method!r}")
+    idx = np.empty((B, N, k), np.intp)
+    present = np.empty((B, N, k), bool)
+    for b in range(B):
+        idx[b], present[b] = _neighbors_kdtree_one(agent_pos[b], k, neighbor_distance)
+    return idx, present
+
+
+# --- one ORCA step for every agent ------------------------------------------------------------
+
+
+# Pairs per chunk of the line computation: the ~20 temporaries of a chunk stay in cache
+# (one pass over 100,000 pairs at once runs from memory and is several times slower).
+_CHUNK = 8192
+
+
+def _agent_block(pos, cur_vel, idx, present, share, combined_radius, time_horizon, time_step, pad):
+    """The neighbour lines, line-major ``(px, py, dx, dy, valid)`` each ``(k, B*N)``.
+
+    Lines are computed for present neighbours only. With ``pad`` the block keeps all ``k``
+    rows; else it stops after the last present neighbour of any agent."""
+    B, N, k = idx.shape
+    A = B * N
+    gid = (idx + (np.arange(B) * N)[:, None, None]).reshape(A, k).T       # (k, A) global index
+    pres = present.reshape(A, k).T
+    if not isinstance(share, float):
+        share = share.reshape(A, k).T
+    if not pad:
+        keep = int(pres.sum(axis=0).max()) if A and k else 0
+        gid, pres = gid[:keep], pres[:keep]
+        if not isinstance(share, float):
+            share = share[:keep]
+    K = gid.shape[0]
+    gid = gid.reshape(-1)
+    x, y = pos[..., 0].reshape(A), pos[..., 1].reshape(A)
+    vx, vy = cur_vel[..., 0].reshape(A), cur_vel[..., 1].reshape(A)
+    if not isinstance(share, float):
+        share = share.reshape(-1)
+    flat = np.flatnonzero(pres)
+    dense = flat.size == pres.size               # every slot a neighbour: no scatter
+    make = np.empty if dense else np.zeros
+    out = [make(K * A) for _ in range(4)]
+    valid = make(K * A, bool)
+    for start in range(0, flat.size, _CHUNK):
+        slots = np.arange(start, min(start + _CHUNK, flat.size)) if dense else flat[start:start + _CHUNK]
+        me, other = slots % A, gid[slots]
+        mvx, mvy = vx[me], vy[me]
+        resp = share if isinstance(share, float) else share[slots]
+        lines = _lines_xy(x[other] - x[me], y[other] - y[me], mvx - vx[other], mvy - vy[other], mvx, mvy,
+                          combined_radius, time_horizon, time_step, resp)
+        where = slice(start, start + slots.size) if dense else slots
+        for o, a in zip(out + [valid], lines):
+            o[where] = a
+    return (*(o.reshape(K, A) for o in out), valid.reshape(K, A))
+
+
+def _as_batch(positions, velocities, pref_velocities):
+    pos = np.asarray(positions, float)
+    single = pos.ndim == 2
+    arrays = [pos] + [np.broadcast_to(np.asarray(a, float), pos.shape) for a in (velocities, pref_velocities)]
+    return (single, *[a[None] if single else a for a in arrays])
+
+
+def orca_velocity(positions, velocities, pref_velocities, *, radius, max_speed, neighbor_distance, max_neighbors,
+                  time_horizon, time_step, neighbor_method="auto"):
+    """RVO2's ``computeNeighbors`` and ``computeNewVelocity`` for every agent at once (no
+    obstacles, every agent reacting, responsibility 1/2).
+
+    Parameters
+    ----------
+    positions, velocities, pref_velocities : ndarray, shape (B, N, 2) or (N, 2)
+        Positions, m; the current velocities (RVO2's ``velocity_``: the last step's new
+        velocity), from which the lines are built; the preferred velocities the LP moves
+        toward, m/s.
+    radius, max_speed, neighbor_distance, max_neighbors, time_horizon, time_step
+        As :class:`ORCALaw` (``radius`` of every agent, m).
+    neighbor_method : {"auto", "dense", "kdtree"}
+        See :func:`neighbors`.
+
+    Returns
+    -------
+    velocity : ndarray, shape of ``positions``
+        The new velocities, m/s.
+    infeasible : ndarray of bool, shape (B, N) or (N,)
+        Agents whose half-planes did not meet inside the speed disc (3-D LP).
+    """
+    single, pos, vel, pref = _as_batch(positions, velocities, pref_velocities)
+    B, N, _ = pos.shape
+    idx, present = neighbors(pos, neighbor_distance=neighbor_distance, max_neighbors=max_neighbors,
+                             method=neighbor_method)
+    px, py, dx, dy, valid = _agent_block(pos, vel, idx, present, 0.5, 2.0 * radius, time_horizon, time_step,
+                                         pad=False)
+    x, y, bad = _solve(px, py, dx, dy, valid, max_speed, pref[..., 0].reshape(-1), pref[..., 1].reshape(-1))
+    v = np.stack([x, y], axis=-1).reshape(B, N, 2)
+    bad = bad.reshape(B, N)
+    return (v[0], bad[0]) if single else (v, bad)
+
+
+def orca_step(positions, velocities, pref_velocities, *, time_step, **params):
+    """RVO2's ``doStep`` without obstacles: the new velocities (:func:`orca_velocity`), then
+    ``position += velocity * time_step``.
+
+    Returns ``(positions, velocities, infeasible)``, shapes as :func:`orca_velocity`."""
+    v, bad = orca_velocity(positions, velocities, pref_velocities, time_step=time_step, **params)
+    return np.asarray(positions, float) + v * time_step, v, bad
+
 
 
 @register("orca")
@@ -362,38 +684,57 @@ class ORCALaw:
     rotation_equivariant = True
     agent_interaction = True        # reciprocal among agents: pushes without any obstacle known
 
+    def _blocks(self, agent_pos, nominal_vel, perception, pad):
+        """Line-major ``(px, py, dx, dy, valid)`` each ``(K, B*N)``, and ``active (B, N)``."""
+        known = perception.known
+        B, N, M = known.shape
+        A = B * N
+        active = known.any(axis=2) if self.activation == "obstacle" else np.ones((B, N), bool)
+        line_major = lambda a: a.reshape(A, M).T  # noqa: E731  (B, N, M) -> (M, A)
+        vx, vy = nominal_vel[..., 0], nominal_vel[..., 1]
+        rel = perception.position - agent_pos[:, :, None]
+        obs = _lines_xy(line_major(rel[..., 0]), line_major(rel[..., 1]),
+                        line_major(vx[..., None] - perception.velocity[..., 0]),
+                        line_major(vy[..., None] - perception.velocity[..., 1]), vx.reshape(A), vy.reshape(A),
+                        self.radius + self.obstacle_radius, self.obstacle_time_horizon, self.time_step, 1.0)
+        idx, present = neighbors(agent_pos, neighbor_distance=self.neighbor_distance, max_neighbors=self.max_neighbors)
+        if self.activation == "always":
+            share = 0.5
+        else:
+            other_active = np.take_along_axis(active[:, None, :], idx, axis=2) if idx.shape[2] else present
+            share = np.where(other_active, 0.5, 1.0)
+        agents = _agent_block(agent_pos, nominal_vel, idx, present, share, 2 * self.radius, self.time_horizon,
+                              self.time_step, pad)
+        px, py, dx, dy = (np.concatenate([o, a]) for o, a in zip(obs[:4], agents[:4]))
+        valid = np.concatenate([obs[4] & line_major(known), agents[4]]) & active.reshape(A)
+        return px, py, dx, dy, valid, active
+
     def lines(self, agent_pos, nominal_vel, perception):
         """The ORCA lines of every agent: ``(point, direction (B, N, K, 2), valid (B, N, K),
-        active (B, N))``; obstacles first (perception order), then neighbours, nearest first."""
-        known = perception.known
-        active = known.any(axis=2) if self.activation == "obstacle" else np.ones(known.shape[:2], bool)
-        v = nominal_vel[:, :, None]
-        op, od, ov = orca_lines(perception.position - agent_pos[:, :, None], v - perception.velocity, v,
-                                self.radius + self.obstacle_radius, self.obstacle_time_horizon, self.time_step, 1.0)
-        idx, present = neighbors(agent_pos, neighbor_distance=self.neighbor_distance, max_neighbors=self.max_neighbors)
-        take = lambda x: np.take_along_axis(x[:, None], idx[..., None], axis=2)  # noqa: E731  (B, N, k, ...)
-        other_active = np.take_along_axis(active[:, None, :], idx, axis=2) if idx.shape[2] else present
-        share = np.where(other_active, 0.5, 1.0)
-        ap, ad, av = orca_lines(take(agent_pos) - agent_pos[:, :, None], v - take(nominal_vel), v,
-                                2 * self.radius, self.time_horizon, self.time_step, share)
-        point = np.concatenate([op, ap], axis=2)
-        direction = np.concatenate([od, ad], axis=2)
-        valid = np.concatenate([ov & known, av & present], axis=2) & active[..., None]
-        return point, direction, valid, active
+        active (B, N))`` with ``K = M + min(max_neighbors, N - 1)``; obstacles first
+        (perception order), then neighbours, nearest first. Slots without a line are zero."""
+        B, N, M = perception.known.shape
+        px, py, dx, dy, valid, active = self._blocks(agent_pos, nominal_vel, perception, pad=True)
+        K = valid.shape[0]
+        point = np.stack([px.T, py.T], axis=-1).reshape(B, N, K, 2)
+        direction = np.stack([dx.T, dy.T], axis=-1).reshape(B, N, K, 2)
+        return point, direction, valid.T.reshape(B, N, K), active
 
     def velocity(self, agent_pos, nominal_vel, perception):
         """New velocities ``(B, N, 2)`` of the active agents (nominal elsewhere) and the mask
         ``(B, N)`` of agents whose half-planes did not meet inside the speed disc (3-D LP)."""
         B, N, _ = agent_pos.shape
-        point, direction, valid, active = self.lines(agent_pos, nominal_vel, perception)
-        K = valid.shape[2]
-        rows = np.flatnonzero(active.reshape(-1))
+        px, py, dx, dy, valid, active = self._blocks(agent_pos, nominal_vel, perception, pad=False)
         out = nominal_vel.reshape(-1, 2).copy()
         infeasible = np.zeros(B * N, bool)
-        if rows.size:
-            v, bad = solve_orca_lp(point.reshape(B * N, K, 2)[rows], direction.reshape(B * N, K, 2)[rows],
-                                   valid.reshape(B * N, K)[rows], self.max_speed, out[rows])
-            out[rows] = v
+        rows = np.flatnonzero(active.reshape(-1))
+        if rows.size == B * N:
+            x, y, infeasible = _solve(px, py, dx, dy, valid, self.max_speed, out[:, 0].copy(), out[:, 1].copy())
+            out[:, 0], out[:, 1] = x, y
+        elif rows.size:
+            x, y, bad = _solve(px[:, rows], py[:, rows], dx[:, rows], dy[:, rows], valid[:, rows], self.max_speed,
+                               out[rows, 0], out[rows, 1])
+            out[rows, 0], out[rows, 1] = x, y
             infeasible[rows] = bad
         return out.reshape(B, N, 2), infeasible.reshape(B, N)
 

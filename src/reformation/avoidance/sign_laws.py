@@ -120,6 +120,13 @@ class _SignLaw:
         P, V = _relative(agent_pos, nominal_vel, perception)
         return self.pairwise(P, V, perception.known).sum(axis=2)
 
+    def pair_push(self, agent_pos, nominal_vel, pairs):
+        """The push from a :class:`reformation.sensing.PairPerception`: eqs. (4)-(8) on the
+        known pairs only, summed per agent."""
+        P = pairs.position - pairs.gather(agent_pos)
+        V = pairs.gather(nominal_vel) - pairs.velocity
+        return pairs.scatter_sum(self.pairwise(P, V, np.ones(len(P), bool)))
+
 
 @register("paper")
 @dataclass(frozen=True)
@@ -147,4 +154,7 @@ class NoAvoidance:
     rotation_equivariant = True
 
     def __call__(self, agent_pos, nominal_vel, perception):
+        return np.zeros_like(agent_pos)
+
+    def pair_push(self, agent_pos, nominal_vel, pairs):
         return np.zeros_like(agent_pos)

@@ -29,12 +29,19 @@ class LinkState:
     streak: np.ndarray   # (B, E) int: consecutive steps a down arc met the restore condition
 
 
-def arc_lengths(positions: np.ndarray, arcs: np.ndarray) -> np.ndarray:
-    """Distances ``d_ij`` on the arcs only, ``(B, E)``: cost linear in the number of links."""
-    x, y = positions[..., 0], positions[..., 1]          # gathers on 2-D arrays are ~4x faster
-    i, j = arcs[:, 0], arcs[:, 1]
-    dx, dy = x[:, i] - x[:, j], y[:, i] - y[:, j]
-    return np.sqrt(dx * dx + dy * dy)
+def arc_lengths(positions: np.ndarray, arcs: np.ndarray, *, pairs: np.ndarray | None = None,
+                link_of_arc: np.ndarray | None = None) -> np.ndarray:
+    """Distances ``d_ij`` on the arcs only, ``(B, E)``: cost linear in the number of links.
+
+    With ``pairs`` and ``link_of_arc`` (from :func:`link_pairs`) each unordered pair is measured
+    once and copied to its arcs (``d_ij = d_ji`` exactly: the squares of ``x_i - x_j`` and
+    ``x_j - x_i`` are the same numbers)."""
+    if pairs is not None and link_of_arc is not None:
+        return np.take(arc_lengths(positions, pairs), link_of_arc, axis=1)
+    d = np.take(positions, arcs[:, 0], axis=1)            # np.take: ~5x faster than fancy indexing here
+    d -= np.take(positions, arcs[:, 1], axis=1)
+    d *= d
+    return np.sqrt(d[..., 0] + d[..., 1])
 
 
 def init_links(positions: np.ndarray, arcs: np.ndarray, *, comm_range: float) -> LinkState:
@@ -50,9 +57,12 @@ def update_links(
     comm_range: float,
     hysteresis: float = 0.0,
     dwell_steps: int = 0,
+    pairs: np.ndarray | None = None,
+    link_of_arc: np.ndarray | None = None,
 ) -> LinkState:
-    """One step of eq. (11) with optional hysteresis and dwell time."""
-    d = arc_lengths(positions, arcs)
+    """One step of eq. (11) with optional hysteresis and dwell time (``pairs``, ``link_of_arc``:
+    see :func:`arc_lengths`)."""
+    d = arc_lengths(positions, arcs, pairs=pairs, link_of_arc=link_of_arc)
     if hysteresis == 0 and dwell_steps == 0:          # the paper's memoryless rule
         return LinkState(up=d <= comm_range, streak=state.streak)
     restorable = d <= comm_range - hysteresis
@@ -85,8 +95,6 @@ def links_down(up: np.ndarray, link_of_arc: np.ndarray, n_links: int) -> np.ndar
     out = np.zeros((*lead, n_links), bool)
     if up.shape[-1] == 0:
         return out
-    order = np.argsort(link_of_arc, kind="stable")            # arcs grouped by link
-    grouped = link_of_arc[order]
-    starts = np.flatnonzero(np.r_[True, grouped[1:] != grouped[:-1]])
-    out[..., grouped[starts]] = np.logical_or.reduceat(~up[..., order], starts, axis=-1)
+    rows, arcs_down = np.nonzero(~up.reshape(-1, up.shape[-1]))   # down arcs are few: mark their links
+    out.reshape(-1, n_links)[rows, link_of_arc[arcs_down]] = True
     return out
