@@ -356,12 +356,14 @@ def _sort_nearly_sorted(d, j):
     """Sort each row by ``d``, then ``j``, in place, by odd-even transposition passes over
     the rows still out of order: cheap for rows sorted but for a few local swaps."""
     n = d.shape[1]
+    rows = np.flatnonzero((d[:, 1:] <= d[:, :-1]).any(axis=1))         # maybe out of order
     for _ in range(n):
-        out = (d[:, 1:] < d[:, :-1]) | ((d[:, 1:] == d[:, :-1]) & (j[:, 1:] < j[:, :-1]))
-        rows = np.flatnonzero(out.any(axis=1))
-        if rows.size == 0:
-            return
         dr, jr = d[rows], j[rows]
+        out = (dr[:, 1:] < dr[:, :-1]) | ((dr[:, 1:] == dr[:, :-1]) & (jr[:, 1:] < jr[:, :-1]))
+        bad = out.any(axis=1)
+        if not bad.any():
+            return
+        rows, dr, jr = rows[bad], dr[bad], jr[bad]
         for start in (0, 1):
             a, b = slice(start, n - 1, 2), slice(start + 1, n, 2)
             da, db, ja, jb = dr[:, a], dr[:, b], jr[:, a], jr[:, b]
@@ -373,41 +375,53 @@ def _sort_nearly_sorted(d, j):
 
 def _neighbors_exact(tree, p, rows, tree_d, cand, want, k, neighbor_distance):
     """The dense path's neighbours of the agents ``rows`` from the tree's candidates
-    ``(tree_d, cand)`` (``want`` asked for): their squared distances, computed as the dense
-    path does, decide and order; where a tie may reach past the last candidate, more
-    candidates are asked for. Returns ``(idx, present)`` of ``rows``."""
+    ``(tree_d, cand)`` (``want`` asked for, maybe fewer columns kept): their squared
+    distances, computed as the dense path does, decide and order; where a tie may reach past
+    the last candidate, more candidates are asked for. Returns ``(idx, present)`` of ``rows``."""
     N = len(p)
     x, y = p[:, 0], p[:, 1]
     range_sq = neighbor_distance**2
-    idx = np.empty((len(rows), k), np.intp)
-    present = np.zeros((len(rows), k), bool)
+    m_out = min(k, cand.shape[1] - 1)
+    idx = np.empty((len(rows), m_out), np.intp)
+    present = np.zeros((len(rows), m_out), bool)
     at = np.arange(len(rows))                                           # rows still open
     while True:
         c = cand.shape[1]
-        missing = cand == N
         me = cand == rows[:, None]
-        j = np.where(missing, rows[:, None], cand)
-        d = (x[j] - x[rows, None]) ** 2 + (y[j] - y[rows, None]) ** 2
+        safe = np.minimum(cand, N - 1)                                  # the tree's no-one is N
+        if len(rows) == N:                                              # rows == arange(N)
+            d = (x[safe] - x[:, None]) ** 2 + (y[safe] - y[:, None]) ** 2
+        else:
+            d = (x[safe] - x[rows, None]) ** 2 + (y[safe] - y[rows, None]) ** 2
         d[me] = -1.0                                                    # self first,
-        d[missing] = np.inf                                             # no-one last
-        j[missing] = N
+        d[cand == N] = np.inf                                           # no-one last
+        j = cand.copy()
         _sort_nearly_sorted(d, j)
-        first = me.any(axis=1).astype(np.intp)                          # skip self
-        m = min(k, c - 1)
-        cols = first[:, None] + np.arange(m)
-        d, j = np.take_along_axis(d, cols, axis=1), np.take_along_axis(j, cols, axis=1)
+        m = min(m_out, c - 1)
+        has_self = me.any(axis=1)
+        if has_self.all():
+            d, j = d[:, 1:m + 1], j[:, 1:m + 1]
+        else:
+            cols = has_self[:, None] + np.arange(m)
+            d, j = np.take_along_axis(d, cols, axis=1), np.take_along_axis(j, cols, axis=1)
         near = d < range_sq
+        j = np.where(near, j, rows[:, None])
         # Complete if the tree's farthest candidate lies beyond every neighbour that counts
         # (the k-th, or neighbor_distance if that is nearer); else ask for more candidates.
         # (``c < want``: the columns cut off were empty for every agent, all within range seen.)
         if c < want or want >= N:
-            done = np.ones(len(rows), bool)
+            done = None
         else:
             need = np.sqrt(np.minimum(d[:, -1], range_sq)) if m else np.zeros(len(rows))
             done = tree_d[:, -1] > need * (1 + 1e-9) + 1e-300
-        idx[at[done], :m] = np.where(near[done], j[done], rows[done, None])
-        idx[at[done], m:] = rows[done, None]
-        present[at[done], :m] = near[done]
+            if done.all():
+                done = None
+        if done is None and len(at) == len(idx):                        # all at once: no gathers
+            return j, near
+        if done is None:
+            done = np.ones(len(rows), bool)
+        r = at[done]
+        idx[r, :m], idx[r, m:], present[r, :m] = j[done], rows[done, None], near[done]
         if done.all():
             return idx, present
         at, rows = at[~done], rows[~done]
@@ -436,15 +450,38 @@ def _neighbors_kdtree_one(p, k, neighbor_distance):
     others, m = tree_d[:, 1:], min(k, c - 1)
     unsure = ((others <= tree_d[:, :-1] * (1 + 1e-12)) & (others < np.inf)).any(axis=1)
     unsure |= (np.abs(others[:, :m] - neighbor_distance) <= 1e-9 * neighbor_distance).any(axis=1)
-    self_index = np.arange(N)[:, None]
-    present = np.zeros((N, k), bool)
-    present[:, :m] = others[:, :m] < neighbor_distance
-    idx = np.broadcast_to(self_index, (N, k)).copy()
-    idx[:, :m] = np.where(present[:, :m], cand[:, 1:m + 1], self_index)
     rows = np.flatnonzero(unsure)
+    if 2 * rows.size > N:                        # e.g. a symmetric ring: all rows the exact way
+        return _neighbors_exact(tree, p, np.arange(N), tree_d, cand, want, k, neighbor_distance)
+    present = others[:, :m] < neighbor_distance
+    idx = np.where(present, cand[:, 1:m + 1], np.arange(N)[:, None])
     if rows.size:
         idx[rows], present[rows] = _neighbors_exact(tree, p, rows, tree_d[rows], cand[rows], want, k,
                                                     neighbor_distance)
+    return idx, present
+
+
+def _neighbor_lists(agent_pos, *, neighbor_distance, max_neighbors, method="auto"):
+    """:func:`neighbors`, maybe with fewer than ``k`` columns: the columns cut off hold no
+    neighbour of any agent."""
+    B, N, _ = agent_pos.shape
+    k = min(max_neighbors, N - 1)
+    if k <= 0:
+        return np.zeros((B, N, 0), dtype=np.intp), np.zeros((B, N, 0), bool)
+    if method == "auto":
+        method = "kdtree" if N > KDTREE_MIN_AGENTS else "dense"
+    if method == "dense":
+        return _neighbors_dense(agent_pos, k, neighbor_distance)
+    if method != "kdtree":
+        raise ValueError(f"method must be 'auto', 'dense' or 'kdtree'; got {method!r}")
+    parts = [_neighbors_kdtree_one(agent_pos[b], k, neighbor_distance) for b in range(B)]
+    if B == 1:
+        return parts[0][0][None], parts[0][1][None]
+    m = max(i.shape[1] for i, _ in parts)
+    idx = np.broadcast_to(np.arange(N)[None, :, None], (B, N, m)).copy()
+    present = np.zeros((B, N, m), bool)
+    for b, (i, pr) in enumerate(parts):
+        idx[b, :, :i.shape[1]], present[b, :, :i.shape[1]] = i, pr
     return idx, present
 
 
@@ -473,19 +510,14 @@ def neighbors(agent_pos, *, neighbor_distance, max_neighbors, method="auto"):
     """
     agent_pos = np.asarray(agent_pos, float)
     B, N, _ = agent_pos.shape
-    k = min(max_neighbors, N - 1)
-    if k <= 0:
-        return np.zeros((B, N, 0), dtype=np.intp), np.zeros((B, N, 0), bool)
-    if method == "auto":
-        method = "kdtree" if N > KDTREE_MIN_AGENTS else "dense"
-    if method == "dense":
-        return _neighbors_dense(agent_pos, k, neighbor_distance)
-    if method != "kdtree":
-        raise ValueError(f"method must be 'auto', 'dense' or 'kdtree'; got {method!r}")
-    idx = np.empty((B, N, k), np.intp)
-    present = np.empty((B, N, k), bool)
-    for b in range(B):
-        idx[b], present[b] = _neighbors_kdtree_one(agent_pos[b], k, neighbor_distance)
+    k = max(min(max_neighbors, N - 1), 0)
+    idx, present = _neighbor_lists(agent_pos, neighbor_distance=neighbor_distance, max_neighbors=max_neighbors,
+                                   method=method)
+    if idx.shape[2] < k:                         # pad: not present, the agent itself
+        m = idx.shape[2]
+        full = np.broadcast_to(np.arange(N)[None, :, None], (B, N, k)).copy()
+        full[:, :, :m] = idx
+        idx, present = full, np.concatenate([present, np.zeros((B, N, k - m), bool)], axis=2)
     return idx, present
 
 
@@ -494,7 +526,7 @@ def neighbors(agent_pos, *, neighbor_distance, max_neighbors, method="auto"):
 
 # Pairs per chunk of the line computation: the ~20 temporaries of a chunk stay in cache
 # (one pass over 100,000 pairs at once runs from memory and is several times slower).
-_CHUNK = 8192
+_CHUNK = 65536
 
 
 def _agent_block(pos, cur_vel, idx, present, share, combined_radius, time_horizon, time_step, pad):
@@ -519,21 +551,39 @@ def _agent_block(pos, cur_vel, idx, present, share, combined_radius, time_horizo
     vx, vy = cur_vel[..., 0].reshape(A), cur_vel[..., 1].reshape(A)
     if not isinstance(share, float):
         share = share.reshape(-1)
+    pres = pres.reshape(-1)
     flat = np.flatnonzero(pres)
-    dense = flat.size == pres.size               # every slot a neighbour: no scatter
-    make = np.empty if dense else np.zeros
-    out = [make(K * A) for _ in range(4)]
-    valid = make(K * A, bool)
-    for start in range(0, flat.size, _CHUNK):
-        slots = np.arange(start, min(start + _CHUNK, flat.size)) if dense else flat[start:start + _CHUNK]
-        me, other = slots % A, gid[slots]
-        mvx, mvy = vx[me], vy[me]
-        resp = share if isinstance(share, float) else share[slots]
-        lines = _lines_xy(x[other] - x[me], y[other] - y[me], mvx - vx[other], mvy - vy[other], mvx, mvy,
-                          combined_radius, time_horizon, time_step, resp)
-        where = slice(start, start + slots.size) if dense else slots
-        for o, a in zip(out + [valid], lines):
-            o[where] = a
+    if 2 * flat.size >= pres.size:
+        # Mostly neighbours: every slot, line by line (the agent's own data unpermuted),
+        # the empty slots masked afterwards.
+        out = [np.empty(K * A) for _ in range(4)]
+        valid = np.empty(K * A, bool)
+        step = max(_CHUNK, 1)
+        for line in range(K):
+            for a0 in range(0, A, step):
+                mine = slice(a0, min(a0 + step, A))
+                at = slice(line * A + a0, line * A + mine.stop)
+                other = gid[at]
+                resp = share if isinstance(share, float) else share[at]
+                lines = _lines_xy(x[other] - x[mine], y[other] - y[mine], vx[mine] - vx[other],
+                                  vy[mine] - vy[other], vx[mine], vy[mine], combined_radius, time_horizon,
+                                  time_step, resp)
+                for o, a in zip(out + [valid], lines):
+                    o[at] = a
+        valid &= pres
+    else:
+        # Mostly empty slots: the neighbour pairs only, scattered into place.
+        out = [np.zeros(K * A) for _ in range(4)]
+        valid = np.zeros(K * A, bool)
+        for start in range(0, flat.size, _CHUNK):
+            slots = flat[start:start + _CHUNK]
+            me, other = slots % A, gid[slots]
+            mvx, mvy = vx[me], vy[me]
+            resp = share if isinstance(share, float) else share[slots]
+            lines = _lines_xy(x[other] - x[me], y[other] - y[me], mvx - vx[other], mvy - vy[other], mvx, mvy,
+                              combined_radius, time_horizon, time_step, resp)
+            for o, a in zip(out + [valid], lines):
+                o[slots] = a
     return (*(o.reshape(K, A) for o in out), valid.reshape(K, A))
 
 
@@ -569,8 +619,8 @@ def orca_velocity(positions, velocities, pref_velocities, *, radius, max_speed, 
     """
     single, pos, vel, pref = _as_batch(positions, velocities, pref_velocities)
     B, N, _ = pos.shape
-    idx, present = neighbors(pos, neighbor_distance=neighbor_distance, max_neighbors=max_neighbors,
-                             method=neighbor_method)
+    idx, present = _neighbor_lists(pos, neighbor_distance=neighbor_distance, max_neighbors=max_neighbors,
+                                   method=neighbor_method)
     px, py, dx, dy, valid = _agent_block(pos, vel, idx, present, 0.5, 2.0 * radius, time_horizon, time_step,
                                          pad=False)
     x, y, bad = _solve(px, py, dx, dy, valid, max_speed, pref[..., 0].reshape(-1), pref[..., 1].reshape(-1))
@@ -697,7 +747,8 @@ class ORCALaw:
                         line_major(vx[..., None] - perception.velocity[..., 0]),
                         line_major(vy[..., None] - perception.velocity[..., 1]), vx.reshape(A), vy.reshape(A),
                         self.radius + self.obstacle_radius, self.obstacle_time_horizon, self.time_step, 1.0)
-        idx, present = neighbors(agent_pos, neighbor_distance=self.neighbor_distance, max_neighbors=self.max_neighbors)
+        find = neighbors if pad else _neighbor_lists
+        idx, present = find(agent_pos, neighbor_distance=self.neighbor_distance, max_neighbors=self.max_neighbors)
         if self.activation == "always":
             share = 0.5
         else:
