@@ -70,3 +70,40 @@ def test_auto_picks_the_tree_only_when_large():
     assert not use_tree("auto", 5, 1)
     assert use_tree("auto", 10_000, 100)
     assert use_tree("tree", 1, 1) and not use_tree("dense", 10**6, 10**6)
+
+
+from reformation.spatial import NearestList, SelfPairList  # noqa: E402
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 2**31), st.integers(1, 2), st.integers(1, 60), st.integers(1, 12),
+       st.floats(0.05, 1.0), st.floats(0.0, 3.0))
+def test_property_neighbour_lists_equal_the_dense_search_along_random_walks(seed, B, N, M, skin, contact):
+    """Neighbour lists rebuilt only when points moved more than the skin give, at every step,
+    the dense results: nearest distances, contact pairs, self pairs within a changing radius."""
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(0, 6, (B, N, 2)), rng.uniform(0, 6, (B, M, 2))
+    if M > 2:
+        b[:, 1] = b[:, 0]                                   # coincident obstacles
+    nl, sl = NearestList(skin), SelfPairList(skin)
+    for k in range(30):
+        a = a + rng.normal(0, 0.08, a.shape)
+        b = b + rng.normal(0, 0.08, b.shape)
+        near, close = nl.update(a, b, contact)
+        np.testing.assert_array_equal(near, nearest_distance_dense(a, b))
+        _same(close, pairs_within_dense(a, b, contact))
+        radius = 0.3 + 0.2 * np.sin(k / 3)
+        _same(sl.pairs(a, radius), self_pairs_within_dense(a, radius))
+
+
+def test_neighbour_list_rebuilds_only_after_moving_more_than_the_skin():
+    a = np.zeros((1, 3, 2))
+    a[0, :, 0] = [0.0, 1.0, 5.0]
+    b = np.array([[[0.0, 2.0]]])
+    nl = NearestList(skin=0.5)
+    for dx in (0.0, 0.2, 0.4):             # total motion 0.4 <= skin: one build
+        near, _ = nl.update(a + [dx, 0.0], b, 0.1)
+    assert nl.rebuilds == 1
+    np.testing.assert_allclose(near[0], np.hypot([0.4, 1.4, 5.4], 2.0))
+    nl.update(a + [0.6, 0.0], b, 0.1)       # 0.6 > skin: rebuilt
+    assert nl.rebuilds == 2

@@ -36,7 +36,7 @@ import numpy as np
 
 from reformation.geometry import norm2
 
-from reformation.spatial import nearest_distance, self_pairs_within, use_tree
+from reformation.spatial import NearestList, SelfPairList, use_tree
 from reformation.topology.links import links_down
 
 __all__ = ["MetricsAccumulator"]
@@ -92,6 +92,7 @@ class MetricsAccumulator:
         self.tree_obstacles = use_tree(search, N, M)
         self.tree_agents = use_tree(search, N, N)
         self.pairs_iu = None if self.tree_agents else np.triu_indices(N, 1)
+        self.nearest_list, self.pair_list = NearestList(skin=0.5), SelfPairList(skin=0.5)
         self.collision_keys = np.zeros(0, np.int64)      # (episode, agent, obstacle) in contact
         self.agent_collision_keys = np.zeros(0, np.int64)  # (episode, i, j), i < j
         self.packets_lost = np.zeros(B, int)
@@ -189,34 +190,32 @@ class MetricsAccumulator:
             self.extra |= up & self.outside_A[None]
 
     def _obstacles_tree(self, positions, obstacles):
-        """Clearance, contacts and protection time from each agent's nearest obstacle (a
-        KD-tree query); contacts need the distances of the agents nearer than the largest
-        collision radius only."""
+        """Clearance, contacts and protection time from each agent's nearest obstacle and the
+        pairs within the largest collision radius, through a neighbour list (exact: the same
+        distances as the dense path, see :class:`reformation.spatial.NearestList`)."""
         B, N, M = positions.shape[0], positions.shape[1], obstacles.shape[1]
-        near = nearest_distance(positions, obstacles, mode="tree")                 # (B, N)
+        near, close = self.nearest_list.update(positions, obstacles, float(self.obstacle_radius.max()))
         self.min_clearance_agent = np.minimum(self.min_clearance_agent, near)
         self.min_clearance = np.minimum(self.min_clearance, near.min(axis=1))
         self.protection_steps += near <= self.protection_radius
-        e, i = np.nonzero(near < self.obstacle_radius.max())
-        d = norm2(positions[e, i][:, None] - obstacles[e])                          # (C, M)
-        c, m = np.nonzero(d < self.obstacle_radius[None])
-        keys = (e[c] * N + i[c]) * M + m                                          # sorted
+        hit = close.distance < self.obstacle_radius[close.j]
+        keys = close.key(N, M)[hit]                                                # sorted
         self._count_onsets(keys, self.collision_keys, self.collisions, N * M)
-        self.collision_steps += np.bincount(e[c], minlength=B) > 0
+        self.collision_steps += np.bincount(close.episode[hit], minlength=B) > 0
         self.collision_keys = keys
 
     def _agents_tree(self, positions):
         """Smallest separation and agent contacts from the pairs within
         ``max(agent_radius, smallest separation so far)``: every pair that can lower the
-        minimum or be in contact is among them (KD-tree query; the first step finds each
-        agent's nearest neighbour)."""
+        minimum or be in contact is among them (a neighbour list; the first step finds each
+        agent's nearest neighbour with a KD-tree)."""
         B, N = positions.shape[:2]
         if not np.isfinite(self.min_sep).all():
             from scipy.spatial import cKDTree
             for b in range(B):
                 _, j = cKDTree(positions[b]).query(positions[b], k=2)
                 self.min_sep[b] = min(self.min_sep[b], norm2(positions[b, j[:, 1]] - positions[b]).min())
-        pairs = self_pairs_within(positions, max(self.agent_radius, float(self.min_sep.max())), mode="tree")
+        pairs = self.pair_list.pairs(positions, max(self.agent_radius, float(self.min_sep.max())))
         if len(pairs):
             low = np.full(B, np.inf)
             np.minimum.at(low, pairs.episode, pairs.distance)

@@ -156,3 +156,95 @@ def nearest_distance(a: np.ndarray, b: np.ndarray, *, mode: str = "auto") -> np.
         _, j = cKDTree(b[e]).query(a[e], k=1)
         out[e] = norm2(b[e, j] - a[e])
     return out
+
+
+# --- neighbour lists (Verlet lists) for per-step metrics --------------------------------
+#
+# A per-step query of a large tree costs more than the whole simulation step. Distances
+# change by at most how far the points moved, so candidates found once within a radius
+# enlarged by a skin stay a superset of the pairs that matter until some point has moved
+# more than the skin (Verlet, Phys. Rev. 159, 98, 1967; the neighbour lists of molecular
+# dynamics). Each step then only measures the candidates, exactly as the dense path does.
+
+
+class SelfPairList:
+    """The pairs ``i < j`` of one point set within a radius, from a list rebuilt only when
+    needed. ``pairs(a, radius)`` equals :func:`self_pairs_within_dense` ``(a, radius)``."""
+
+    def __init__(self, skin: float = 0.5, mode: str = "tree"):
+        self.skin, self.mode = float(skin), mode
+        self.ref = None
+        self.built_radius = -1.0
+        self.candidates = None
+        self.rebuilds = 0
+
+    def pairs(self, a: np.ndarray, radius: float) -> Pairs:
+        moved = np.inf if self.ref is None else float(norm2(a - self.ref).max(initial=0.0))
+        if moved > self.skin or radius > self.built_radius:
+            # a pair within radius now was within radius + 2 * skin when the list was built
+            c = self.candidates = self_pairs_within(a, radius + 2 * self.skin, mode=self.mode)
+            self.flat = (c.episode * a.shape[1] + c.i, c.episode * a.shape[1] + c.j)
+            self.ref, self.built_radius = a.copy(), radius
+            self.rebuilds += 1
+        c, flat = self.candidates, a.reshape(-1, 2)
+        d = norm2(np.take(flat, self.flat[1], axis=0) - np.take(flat, self.flat[0], axis=0))
+        keep = d <= radius
+        return Pairs(c.episode[keep], c.i[keep], c.j[keep], d[keep])
+
+
+class NearestList:
+    """Each point's nearest other-set point and the pairs within a contact radius, from a
+    list rebuilt only when needed. ``update(a, b, contact_radius)`` returns ``(nearest,
+    contacts)``: ``nearest`` equals :func:`nearest_distance_dense` ``(a, b)`` and ``contacts``
+    :func:`pairs_within_dense` ``(a, b, contact_radius)``."""
+
+    def __init__(self, skin: float = 0.5):
+        self.skin = float(skin)
+        self.ref_a = self.ref_b = None
+        self.built_contact = -1.0
+        self.rebuilds = 0
+
+    def _build(self, a, b, contact_radius, k: int = 8):
+        near = nearest_distance(a, b, mode="tree")
+        # the nearest point now, and any contact now, was within this radius at the build
+        radius = _inflated(1.0) * (np.maximum(near, contact_radius) + 2 * self.skin) + 1e-12
+        es, is_, js = [], [], []
+        for e in range(a.shape[0]):
+            tree = cKDTree(b[e])
+            # the k nearest of each point cover its candidates unless the k-th is within too
+            kk = min(k, b.shape[1])
+            dist, idx = tree.query(a[e], k=kk)
+            dist, idx = dist.reshape(len(a[e]), kk), idx.reshape(len(a[e]), kk)
+            inside = dist <= radius[e][:, None]
+            more = np.flatnonzero(inside[:, -1]) if kk < b.shape[1] else np.zeros(0, np.int64)
+            inside[more] = False
+            owner, member = np.nonzero(inside)
+            member = idx[owner, member]
+            if more.size:        # crowded points: all within their radius, by ball query
+                o2, m2 = _flatten(tree.query_ball_point(a[e][more], radius[e][more], return_sorted=False))
+                owner, member = np.concatenate([owner, more[o2]]), np.concatenate([member, m2])
+            es.append(np.full(len(owner), e, np.int64))
+            is_.append(owner.astype(np.int64))
+            js.append(member.astype(np.int64))
+        e, i, j = np.concatenate(es), np.concatenate(is_), np.concatenate(js)
+        order = np.lexsort((j, i, e))
+        self.e, self.i, self.j = e[order], i[order], j[order]
+        self.flat_a, self.flat_b = self.e * a.shape[1] + self.i, self.e * b.shape[1] + self.j
+        self.starts = np.flatnonzero(np.r_[True, self.flat_a[1:] != self.flat_a[:-1]])
+        self.ref_a, self.ref_b, self.built_contact = a.copy(), b.copy(), contact_radius
+        self.rebuilds += 1
+
+    def update(self, a: np.ndarray, b: np.ndarray, contact_radius: float):
+        B, na, nb = a.shape[0], a.shape[1], b.shape[1]
+        if nb == 0 or na == 0:
+            return nearest_distance_dense(a, b), _empty()
+        if self.ref_a is None:
+            moved = np.inf
+        else:
+            moved = float(norm2(a - self.ref_a).max(initial=0.0) + norm2(b - self.ref_b).max(initial=0.0))
+        if moved > self.skin or contact_radius > self.built_contact:
+            self._build(a, b, contact_radius)
+        d = norm2(np.take(b.reshape(-1, 2), self.flat_b, axis=0) - np.take(a.reshape(-1, 2), self.flat_a, axis=0))
+        near = np.minimum.reduceat(d, self.starts).reshape(B, na)    # every point has a candidate
+        keep = d <= contact_radius
+        return near, Pairs(self.e[keep], self.i[keep], self.j[keep], d[keep])

@@ -1,0 +1,111 @@
+"""Large swarms: ms per step against N and M, KD-tree paths beside the dense reference.
+
+Workload: :func:`reformation.swarm.lattice_swarm` (N agents on a lattice, about 3 links per
+agent, M linear obstacles, the paper law, eq. (3) estimates sampled every 2 steps). Each row
+times the same steps of one simulation through the tree paths (``neighbor_search = "tree"``)
+and, where the N x M and N x N arrays fit, through the dense reference
+(``neighbor_search = "dense"``), in the same process. "step" is :func:`reformation.simulate.step`
+(obstacles, links, sensing, consensus, law, Euler); "+ metrics" adds the online metrics of
+that step (clearance, separation, contacts, formation error, link events). Set-up is not
+counted. Peak memory is tracemalloc's peak over the timed steps (NumPy buffers included).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import fit_exponent, table  # noqa: E402
+
+from reformation.formation import formation_error  # noqa: E402
+from reformation.metrics import MetricsAccumulator  # noqa: E402
+from reformation.scenario import with_overrides  # noqa: E402
+from reformation.simulate import build_model, initial_state, step  # noqa: E402
+from reformation.swarm import lattice_swarm  # noqa: E402
+
+DENSE_MAX_PAIRS = 2_000_000        # the dense reference is run while N x M and N^2 / 2 stay below this
+
+
+def _accumulator(model, B, N):
+    s = model.scenario
+    return MetricsAccumulator(
+        batch=B, n_agents=N, arcs=model.arcs, adjacency=None, link_of_arc=model.link_of_arc,
+        n_links=len(model.link_pairs), dt=model.dt, obstacle_radius=[o.collision_radius for o in s.obstacles],
+        agent_radius=s.agents.collision_radius, protection_radius=model.law.protection_radius,
+        settle_tolerance=s.metrics.settle_tolerance, restore_tolerance=s.metrics.restore_tolerance,
+        search=s.simulation.neighbor_search)
+
+
+def time_steps(scenario, *, steps=10, warmup=4, repeat=3, metrics=True):
+    """Median ms per step over ``repeat`` windows of ``steps`` steps, and the peak MiB."""
+    model = build_model(scenario)
+    state = initial_state(model)
+    B, N, _ = state.positions.shape
+    acc = _accumulator(model, B, N) if metrics else None
+    rng = np.random.default_rng(0)
+
+    def advance(state):
+        nxt, info = step(state, model, rng)
+        if acc is not None:
+            acc.update(info.t, state.positions, info.obstacle_pos, info.up, info.u_obs, info.velocity,
+                       formation_error(state.positions, model.offsets, model.leader), infeasible=info.infeasible)
+        return nxt
+
+    for _ in range(warmup):
+        state = advance(state)
+    windows = []
+    tracemalloc.start()
+    tracemalloc.reset_peak()
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            state = advance(state)
+        windows.append((time.perf_counter() - t0) / steps)
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    return float(np.median(windows)) * 1e3, peak
+
+
+def _row(n, m, steps):
+    s = lattice_swarm(n, m, duration=100.0)
+    tree = with_overrides(s, {"simulation.neighbor_search": "tree"})
+    t_step, _ = time_steps(tree, steps=steps, metrics=False)
+    t_all, peak = time_steps(tree, steps=steps, metrics=True)
+    dense = "-"
+    speedup = "-"
+    if n * m <= DENSE_MAX_PAIRS and n * n // 2 <= DENSE_MAX_PAIRS:
+        t_dense, _ = time_steps(with_overrides(s, {"simulation.neighbor_search": "dense"}), steps=steps, metrics=True)
+        dense, speedup = f"{t_dense:.2f}", f"{t_dense / t_all:.1f}x"
+    row = [n, m, f"{t_step:.2f}", f"{1e3 / t_step:.0f}", f"{n * 1e3 / t_step:.3g}", f"{t_all:.2f}", dense, speedup,
+           f"{peak:.0f}"]
+    return row, t_step, t_all
+
+
+HEADER = ["N", "M", "step [ms]", "steps/s", "agent-steps/s", "step + metrics [ms]", "dense reference [ms]",
+          "speed-up", "peak MiB"]
+
+
+def run(ns=(1000, 3000, 10000, 30000, 100000), ms=(10, 100, 1000), steps=10) -> str:
+    rows, t_steps, t_alls = [], [], []
+    for n in ns:
+        row, t_step, t_all = _row(n, max(1, n // 100), steps)
+        rows.append(row)
+        t_steps.append(t_step)
+        t_alls.append(t_all)
+    out = ["### Against N (M = N / 100)\n", table(HEADER, rows), ""]
+    decade = [k for k, n in enumerate(ns) if n >= ns[-1] / 10]
+    nd = [ns[k] for k in decade]
+    out.append(f"Scaling exponent over N = {nd[0]:,} to {nd[-1]:,}: step {fit_exponent(nd, [t_steps[k] for k in decade]):.2f}, "
+               f"step + metrics {fit_exponent(nd, [t_alls[k] for k in decade]):.2f} (1 = linear).\n")
+    rows = [_row(10000, m, steps)[0] for m in ms]
+    out += ["### Against M (N = 10,000)\n", table(HEADER, rows), ""]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    print(run())
