@@ -51,7 +51,7 @@ _EPS = 1e-12
 
 # neighbors(method="auto") uses the KD-tree when an episode has more agents than this
 # (benchmarks/bench_orca.py measures the crossover; see docs/laws.md).
-KDTREE_MIN_AGENTS = 64
+KDTREE_MIN_AGENTS = 48
 
 
 def _det(a, b):
@@ -68,7 +68,8 @@ def _dot(a, b):
 def _lines_xy(rx, ry, vx, vy, cx, cy, combined_radius, time_horizon, time_step, responsibility):
     """:func:`orca_lines` on components (arrays of one shape, or broadcastable).
 
-    Returns ``px, py, dx, dy, valid``."""
+    Returns ``px, py, dx, dy, valid``; ``valid`` is ``None`` where every line is valid (no
+    two discs overlap). As RVO2, divisions by a vector's length multiply by its inverse."""
     R = combined_radius
     r_sq = R * R
     dist_sq = rx * rx + ry * ry
@@ -76,33 +77,37 @@ def _lines_xy(rx, ry, vx, vy, cx, cy, combined_radius, time_horizon, time_step, 
     any_collide = bool(collide.any())
     # w: the truncated-cone case uses the cut-off circle of time tau; overlapping discs use
     # the circle of time time_step (RVO2 computes w anew there).
-    t = np.where(collide, time_step, time_horizon) if any_collide else time_horizon
-    wx = vx - rx / t
-    wy = vy - ry / t
+    inv_t = np.where(collide, 1.0 / time_step, 1.0 / time_horizon) if any_collide else 1.0 / time_horizon
+    wx = vx - inv_t * rx
+    wy = vy - inv_t * ry
     w_sq = wx * wx + wy * wy
     w_len = np.sqrt(w_sq)
     dot1 = wx * rx + wy * ry
     circle = (dot1 < 0) & (dot1 * dot1 > r_sq * w_sq)        # project on the cut-off circle
-    if any_collide:
-        circle |= collide
-    w_safe = np.where(w_len > 0, w_len, 1.0)
-    unit_x = wx / w_safe
-    unit_y = wy / w_safe
-    scale = R / t - w_len                                      # u = scale * unit_w
-    # Legs: project on the left leg where det(p, w) > 0, else on the right one.
-    leg = np.sqrt(np.maximum(dist_sq - r_sq, 0.0))
-    signed_leg = leg * ((rx * wy - ry * wx > 0) * 2.0 - 1.0)                   # + left, - right
-    d_safe = np.where(collide, 1.0, dist_sq) if any_collide else dist_sq
-    lx = (signed_leg * rx - R * ry) / d_safe
-    ly = (R * rx + signed_leg * ry) / d_safe
-    along = vx * lx + vy * ly                                  # u = (v . d) d - v
-    dx = np.where(circle, unit_y, lx)
-    dy = np.where(circle, -unit_x, ly)
-    ux = np.where(circle, scale * unit_x, along * lx - vx)
-    uy = np.where(circle, scale * unit_y, along * ly - vy)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # w = 0 only off the circle case (dot1 < 0 there) or for overlapping discs, whose
+        # line is then dropped: the inf and nan it makes are never selected.
+        if any_collide:
+            circle |= collide
+        inv_w = 1.0 / w_len
+        unit_x = wx * inv_w
+        unit_y = wy * inv_w
+        scale = R * inv_t - w_len                              # u = scale * unit_w
+        # Legs: the left one where det(p, w) > 0, else the right one. (det - 5e-324 is
+        # negative at det = 0 and keeps every other sign: copysign is then det > 0.)
+        leg = np.sqrt(np.maximum(dist_sq - r_sq, 0.0) if any_collide else dist_sq - r_sq)
+        signed_leg = np.copysign(leg, (rx * wy - ry * wx) - 5e-324)
+        inv_d = 1.0 / dist_sq
+        lx = (signed_leg * rx - R * ry) * inv_d
+        ly = (R * rx + signed_leg * ry) * inv_d
+        along = vx * lx + vy * ly                              # u = (v . d) d - v
+        dx = np.where(circle, unit_y, lx)
+        dy = np.where(circle, -unit_x, ly)
+        ux = np.where(circle, scale * unit_x, along * lx - vx)
+        uy = np.where(circle, scale * unit_y, along * ly - vy)
     px = cx + responsibility * ux
     py = cy + responsibility * uy
-    valid = (~collide | (w_len > 0)) if any_collide else np.ones(np.shape(dist_sq), bool)
+    valid = (~collide | (w_len > 0)) if any_collide else None
     return px, py, dx, dy, valid
 
 
@@ -139,17 +144,19 @@ def orca_lines(rel_pos, rel_vel, velocity, combined_radius, time_horizon, time_s
     px, py, dx, dy, valid = _lines_xy(rel_pos[..., 0], rel_pos[..., 1], rel_vel[..., 0], rel_vel[..., 1],
                                       velocity[..., 0], velocity[..., 1], combined_radius, time_horizon,
                                       time_step, np.asarray(responsibility, float))
+    valid = np.ones(np.shape(px), bool) if valid is None else valid
     return np.stack([px, py], axis=-1), np.stack([dx, dy], axis=-1), valid
 
 
 # --- the LPs (RVO2 linearProgram1/2/3), line-major components ---------------------------------
 
 
-def _lp1(px, py, dx, dy, valid, k, radius, ox, oy, rows, direction_opt):
+def _lp1(px, py, dx, dy, valid, k, radius, ox, oy, rows, direction_opt, packed=False):
     """RVO2 ``linearProgram1`` for line ``k`` on the agents ``rows``: the best point on line
     ``k`` inside the disc and the half-planes of the valid lines ``i < k``.
 
-    ``ox, oy`` are the rows' optimisation vectors. Returns ``(ok, x, y)``."""
+    ``ox, oy`` are the rows' optimisation vectors; ``packed``: every line before ``k`` of
+    these rows is valid (:func:`_pack`). Returns ``(ok, x, y)``."""
     pkx, pky, dkx, dky = px[k, rows], py[k, rows], dx[k, rows], dy[k, rows]
     dot = pkx * dkx + pky * dky
     disc = dot * dot + radius * radius - (pkx * pkx + pky * pky)
@@ -161,12 +168,20 @@ def _lp1(px, py, dx, dy, valid, k, radius, ox, oy, rows, direction_opt):
         den = dkx * diy - dky * dix                  # det(d_k, d_i)
         num = dix * (pky - py[:k, rows]) - diy * (pkx - px[:k, rows])   # det(d_i, p_k - p_i)
         parallel = np.abs(den) <= _EPS
-        vi = valid[:k, rows]
-        ok &= ~np.any(vi & parallel & (num < 0), axis=0)
-        t = num / np.where(parallel, 1.0, den)
-        bounds = vi & ~parallel
-        t_right = np.minimum(t_right, np.where(bounds & (den >= 0), t, np.inf).min(axis=0))
-        t_left = np.maximum(t_left, np.where(bounds & (den < 0), t, -np.inf).max(axis=0))
+        if packed and not parallel.any():
+            # Every line i < k bounds t, from the right where det(d_k, d_i) > 0, else from
+            # the left: inf of the other sign takes it out of the other bound, no masks.
+            t = num / den
+            other = np.copysign(np.inf, -den)
+            t_right = np.minimum(t_right, np.maximum(t, other).min(axis=0))
+            t_left = np.maximum(t_left, np.minimum(t, other).max(axis=0))
+        else:
+            vi = valid[:k, rows]
+            ok &= ~np.any(vi & parallel & (num < 0), axis=0)
+            t = num / np.where(parallel, 1.0, den)
+            bounds = vi & ~parallel
+            t_right = np.minimum(t_right, np.where(bounds & (den >= 0), t, np.inf).min(axis=0))
+            t_left = np.maximum(t_left, np.where(bounds & (den < 0), t, -np.inf).max(axis=0))
         ok &= t_left <= t_right
     if direction_opt:
         t = np.where(ox * dkx + oy * dky > 0, t_right, t_left)
@@ -175,8 +190,10 @@ def _lp1(px, py, dx, dy, valid, k, radius, ox, oy, rows, direction_opt):
     return ok, pkx + t * dkx, pky + t * dky
 
 
-def _lp2(px, py, dx, dy, valid, radius, ox, oy, direction_opt=False):
-    """RVO2 ``linearProgram2`` on line-major components; returns ``(x, y, fail)``."""
+def _lp2(px, py, dx, dy, valid, radius, ox, oy, direction_opt=False, packed=False):
+    """RVO2 ``linearProgram2`` on line-major components; returns ``(x, y, fail)``.
+
+    ``packed``: each column's valid lines come first (:func:`_pack`)."""
     K, A = valid.shape
     if direction_opt:
         rx, ry = ox * radius, oy * radius
@@ -195,7 +212,7 @@ def _lp2(px, py, dx, dy, valid, radius, ox, oy, direction_opt=False):
         rows = np.flatnonzero(violated)
         if rows.size == 0:
             continue
-        ok, x, y = _lp1(px, py, dx, dy, valid, k, radius, ox[rows], oy[rows], rows, direction_opt)
+        ok, x, y = _lp1(px, py, dx, dy, valid, k, radius, ox[rows], oy[rows], rows, direction_opt, packed)
         if ok.all():
             rx[rows], ry[rows] = x, y
             continue
@@ -262,7 +279,7 @@ def _solve(px, py, dx, dy, valid, radius, ox, oy):
     """LP2, then LP3 where LP2 failed; line-major. Returns ``(x, y, infeasible)``."""
     valid, (px, py, dx, dy) = _pack(valid, px, py, dx, dy)
     K = valid.shape[0]
-    rx, ry, fail = _lp2(px, py, dx, dy, valid, radius, ox, oy)
+    rx, ry, fail = _lp2(px, py, dx, dy, valid, radius, ox, oy, packed=True)
     bad = np.flatnonzero(fail < K)
     if bad.size:
         rx[bad], ry[bad] = _lp3(px[:, bad], py[:, bad], dx[:, bad], dy[:, bad], valid[:, bad], fail[bad],
@@ -345,10 +362,21 @@ def _neighbors_dense(agent_pos, k, neighbor_distance):
     diff = agent_pos[:, None, :] - agent_pos[:, :, None]                # (B, i, j, 2)
     dist_sq = _dot(diff, diff)
     dist_sq[:, np.arange(N), np.arange(N)] = np.inf
-    # A stable sort: by distance, ties by index (an argpartition would cut a tie at the k-th
-    # neighbour arbitrarily).
-    idx = np.argsort(dist_sq, axis=2, kind="stable")[:, :, :k]
+    if k < N - 1:
+        # The k-th smallest distance; all nearer, and of those at it the lowest indices (an
+        # argpartition would cut such a tie arbitrarily).
+        kth = np.partition(dist_sq, k - 1, axis=2)[:, :, k - 1:k]
+        nearer = dist_sq < kth
+        tie = dist_sq == kth
+        take = nearer | (tie & (np.cumsum(tie, axis=2) <= k - nearer.sum(axis=2, keepdims=True)))
+    else:
+        take = np.ones((B, N, N), bool)
+        take[:, np.arange(N), np.arange(N)] = False
+    idx = np.nonzero(take)[2].reshape(B, N, k)                          # by index
     d = np.take_along_axis(dist_sq, idx, axis=2)
+    order = np.argsort(d, axis=2, kind="stable")                        # by distance, then index
+    idx = np.take_along_axis(idx, order, axis=2)
+    d = np.take_along_axis(d, order, axis=2)
     return idx, d < neighbor_distance**2
 
 
@@ -431,12 +459,15 @@ def _neighbors_exact(tree, p, rows, tree_d, cand, want, k, neighbor_distance):
 
 
 def _neighbors_kdtree_one(p, k, neighbor_distance):
-    """One episode, ``p (N, 2)``: ``(idx (N, k), present (N, k))``, the dense path's result.
+    """One episode, ``p (N, 2)``: ``(idx (N, m), present (N, m))``, ``m <= k``, the dense
+    path's result (the columns past ``m`` would hold no neighbour).
 
-    The tree's distances order the candidates. Where two of them (or one and
-    ``neighbor_distance``) are equal to 1e-12 (1e-9) relative, which rounding could swap,
-    :func:`_neighbors_exact` decides instead. Elsewhere a strict order of the tree's
-    distances is the strict order of the squared distances, so both paths agree."""
+    The tree's distances order the candidates. A strict order of them, by more than 1e-12
+    relative, is the strict order of the squared distances the dense path compares. Where
+    two neighbours are closer than that (a symmetric ring: the two either side), their
+    squared distances and indices order the pair. Where more are, or the agent's own
+    distance, or the k-th and the next candidate's, or one is within 1e-9 relative of
+    ``neighbor_distance``, :func:`_neighbors_exact` decides the whole row."""
     from scipy.spatial import cKDTree
 
     N = len(p)
@@ -445,16 +476,33 @@ def _neighbors_kdtree_one(p, k, neighbor_distance):
     tree_d, cand = tree.query(p, k=want, distance_upper_bound=neighbor_distance * (1 + 1e-9))
     # Only the columns where some agent has a candidate (a sparse swarm needs few).
     c = max(int(np.isfinite(tree_d).any(axis=0).sum()), 1)
+    if c == 1:                                   # no-one within range of anyone
+        return np.zeros((N, 0), np.intp), np.zeros((N, 0), bool)
     tree_d, cand = tree_d[:, :c], cand[:, :c]
     # Column 0 is the agent itself (the only point at distance 0 unless another coincides).
     others, m = tree_d[:, 1:], min(k, c - 1)
-    unsure = ((others <= tree_d[:, :-1] * (1 + 1e-12)) & (others < np.inf)).any(axis=1)
+    close = (others <= tree_d[:, :-1] * (1 + 1e-12)) & (others < np.inf)   # tie with the previous
+    unsure = close[:, 0] | (close[:, 1:] & close[:, :-1]).any(axis=1)
+    if m < c - 1:
+        unsure |= close[:, m]
     unsure |= (np.abs(others[:, :m] - neighbor_distance) <= 1e-9 * neighbor_distance).any(axis=1)
     rows = np.flatnonzero(unsure)
-    if 2 * rows.size > N:                        # e.g. a symmetric ring: all rows the exact way
+    if 2 * rows.size > N:                        # all rows the exact way
         return _neighbors_exact(tree, p, np.arange(N), tree_d, cand, want, k, neighbor_distance)
     present = others[:, :m] < neighbor_distance
-    idx = np.where(present, cand[:, 1:m + 1], np.arange(N)[:, None])
+    idx = cand[:, 1:m + 1].copy()
+    x, y = p[:, 0], p[:, 1]
+    for col in range(1, m):                      # isolated ties of neighbours col - 1, col
+        r = np.flatnonzero(close[:, col] & ~unsure)
+        if r.size == 0:
+            continue
+        a, b = idx[r, col - 1], idx[r, col]
+        da = (x[a] - x[r]) ** 2 + (y[a] - y[r]) ** 2
+        db = (x[b] - x[r]) ** 2 + (y[b] - y[r]) ** 2
+        swap = (db < da) | ((db == da) & (b < a))
+        r = r[swap]
+        idx[r, col - 1], idx[r, col] = b[swap], a[swap]
+    idx = np.where(present, idx, np.arange(N)[:, None])
     if rows.size:
         idx[rows], present[rows] = _neighbors_exact(tree, p, rows, tree_d[rows], cand[rows], want, k,
                                                     neighbor_distance)
@@ -569,7 +617,7 @@ def _agent_block(pos, cur_vel, idx, present, share, combined_radius, time_horizo
                                   vy[mine] - vy[other], vx[mine], vy[mine], combined_radius, time_horizon,
                                   time_step, resp)
                 for o, a in zip(out + [valid], lines):
-                    o[at] = a
+                    o[at] = True if a is None else a
         valid &= pres
     else:
         # Mostly empty slots: the neighbour pairs only, scattered into place.
@@ -583,7 +631,7 @@ def _agent_block(pos, cur_vel, idx, present, share, combined_radius, time_horizo
             lines = _lines_xy(x[other] - x[me], y[other] - y[me], mvx - vx[other], mvy - vy[other], mvx, mvy,
                               combined_radius, time_horizon, time_step, resp)
             for o, a in zip(out + [valid], lines):
-                o[slots] = a
+                o[slots] = True if a is None else a
     return (*(o.reshape(K, A) for o in out), valid.reshape(K, A))
 
 
@@ -757,7 +805,8 @@ class ORCALaw:
         agents = _agent_block(agent_pos, nominal_vel, idx, present, share, 2 * self.radius, self.time_horizon,
                               self.time_step, pad)
         px, py, dx, dy = (np.concatenate([o, a]) for o, a in zip(obs[:4], agents[:4]))
-        valid = np.concatenate([obs[4] & line_major(known), agents[4]]) & active.reshape(A)
+        obs_valid = line_major(known) if obs[4] is None else obs[4] & line_major(known)
+        valid = np.concatenate([obs_valid, agents[4]]) & active.reshape(A)
         return px, py, dx, dy, valid, active
 
     def lines(self, agent_pos, nominal_vel, perception):
