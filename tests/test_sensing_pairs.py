@@ -111,3 +111,21 @@ def test_every_law_gives_the_same_push_from_pairs_as_from_the_dense_perception(n
     u_dense, _ = apply_law(law, agents, nominal, pairs.dense())
     np.testing.assert_allclose(u_pairs, u_dense, rtol=0, atol=1e-12)   # summation order only
     assert name == "none" or np.any(u_dense != 0)                       # a push was compared
+
+
+@pytest.mark.parametrize("name", ["paper", "corrected"])
+@pytest.mark.parametrize("share", [0.05, 0.2, 0.6])
+def test_sign_law_on_the_known_pairs_only_equals_the_full_evaluation(name, share):
+    """The dense call evaluates only the known pairs when they are few: bit-identical to
+    evaluating every pair and masking."""
+    law = make_law(name)
+    rng = np.random.default_rng(int(share * 100))
+    B, N, M = 50, 6, 3
+    known = rng.random((B, N, M)) < share
+    per = S.Perception(position=rng.uniform(-1, 1, (B, N, M, 2)), velocity=rng.normal(0, 0.5, (B, N, M, 2)), known=known)
+    agents, nominal = rng.uniform(-0.5, 0.5, (B, N, 2)), rng.normal(0, 0.4, (B, N, 2))
+    P = per.position - agents[:, :, None]
+    V = nominal[:, :, None] - per.velocity
+    full = law.pairwise(P, V, known).sum(axis=2)
+    np.testing.assert_array_equal(law(agents, nominal, per), full)
+    assert np.any(full != 0)

@@ -34,13 +34,16 @@ class ConsensusOperator:
 
     matrix: object          # scipy.sparse.csr_matrix, a_ij
     degree: np.ndarray      # (N,) in-degree
+    dense: np.ndarray | None = None   # (N, N) A - D for small N: one broadcast matmul over B
 
 
 def consensus_operator(arcs: np.ndarray, n: int) -> ConsensusOperator:
     from scipy.sparse import csr_matrix
 
     w = csr_matrix((np.ones(len(arcs)), (arcs[:, 0], arcs[:, 1])), shape=(n, n))
-    return ConsensusOperator(matrix=w, degree=np.bincount(arcs[:, 0], minlength=n).astype(float))
+    degree = np.bincount(arcs[:, 0], minlength=n).astype(float)
+    dense = w.toarray() - np.diag(degree) if n <= DENSE_MAX_AGENTS else None
+    return ConsensusOperator(matrix=w, degree=degree, dense=dense)
 
 
 def arcs_from_adjacency(adjacency: np.ndarray) -> np.ndarray:
@@ -87,22 +90,23 @@ def formation_velocity(
     ``(B, E, 2)``, if given, is the ``xi_j`` each arc delivered (delayed, held: see
     ``communication.py``); by default the senders' current ones. Returns a velocity
     ``(B, N, 2)``; the explicit Euler step multiplies it by ``dt``. ``operator`` (from
-    :func:`consensus_operator`, for the same ``arcs``) takes the sparse-matrix path for
-    ``N > DENSE_MAX_AGENTS`` (equal to the arc sums up to rounding: ``tests/test_formation.py``).
+    :func:`consensus_operator`, for the same ``arcs``) takes the operator path: every arc up
+    as one product, the arcs down taken back out (equal to the arc sums up to rounding:
+    ``tests/test_swarm.py``).
     """
     n = positions.shape[1]
     if arcs.shape[0] == 0:
         return np.zeros_like(positions)
     shifted = positions - offsets[None]          # xi_i = p_i - Delta_i
     i, j = arcs[:, 0], arcs[:, 1]
+    if received is None and operator is not None:
+        return gain * _operator_velocity(shifted, arcs, arc_active, operator)
     if received is None and n <= DENSE_MAX_AGENTS and np.unique(i * n + j).size == i.size:
         # small formations (arcs without repeats): the real-time adjacency as dense
         # (B, N, N) weights, one matmul
         w = np.zeros((positions.shape[0], n, n))
         w[:, i, j] = arc_active
         return gain * (w @ shifted - w.sum(axis=2)[..., None] * shifted)
-    if received is None and operator is not None:
-        return gain * _operator_velocity(shifted, arcs, arc_active, operator)
     sender = np.take(shifted, j, axis=1) if received is None else received
     term = (sender - np.take(shifted, i, axis=1)) * arc_active[..., None]
     return gain * scatter_add(term, i, n)
@@ -111,8 +115,11 @@ def formation_velocity(
 def _operator_velocity(shifted, arcs, arc_active, operator):
     """``sum_j a'_ij (xi_j - xi_i)`` as ``A xi - D xi`` minus the terms of the arcs that are down."""
     B, n, _ = shifted.shape
-    cols = shifted.transpose(1, 0, 2).reshape(n, 2 * B)             # episodes side by side
-    out = (operator.matrix @ cols).reshape(n, B, 2).transpose(1, 0, 2) - operator.degree[None, :, None] * shifted
+    if operator.dense is not None:
+        out = operator.dense @ shifted                                # (N, N) @ (B, N, 2)
+    else:
+        cols = shifted.transpose(1, 0, 2).reshape(n, 2 * B)         # episodes side by side
+        out = (operator.matrix @ cols).reshape(n, B, 2).transpose(1, 0, 2) - operator.degree[None, :, None] * shifted
     down_b, down_e = np.nonzero(~arc_active.astype(bool))
     if down_b.size:
         i, j = arcs[down_e, 0], arcs[down_e, 1]

@@ -23,7 +23,7 @@ from reformation import sensing as sensing_mod
 from reformation.communication import CommState, deliver, init_comm
 from reformation.avoidance import apply_law
 from reformation.formation import (
-    DENSE_MAX_AGENTS, ConsensusOperator, consensus_operator, dense_consensus_velocity, formation_error,
+    ConsensusOperator, consensus_operator, dense_consensus_velocity, formation_error,
     formation_velocity,
 )
 from reformation.metrics import MetricsAccumulator
@@ -44,7 +44,7 @@ class Model:
     offsets: np.ndarray           # (N, 2)
     leader: int
     obstacles: Tracks             # M tracks
-    leader_track: Tracks          # 1 track
+    leader_track: Tracks          # 1 track, batch 1: the reference is the same in every episode
     law: object
     dt: float
     sample_every: int
@@ -58,7 +58,7 @@ class Model:
     stop_transmitting_time: np.ndarray  # (N,)
     ideal_links: bool             # no loss, no delay, nobody stops transmitting
     pair_sensing: bool            # sensing state keyed by (agent, obstacle) pair, pairs from a KD-tree
-    consensus: ConsensusOperator | None   # sparse A for eq. (2) in large swarms
+    consensus: ConsensusOperator  # A for eq. (2): every arc up as one product
 
 
 @dataclass(frozen=True)
@@ -118,7 +118,7 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
     return Model(
         scenario=s, arcs=arcs, offsets=np.asarray(s.agents.offsets, float), leader=s.agents.leader_index,
         obstacles=make_tracks(obstacle_specs if obstacle_specs is not None else [o.track() for o in s.obstacles], batch),
-        leader_track=_leader_track(s, batch),
+        leader_track=_leader_track(s, 1),
         law=s.avoidance.build(), dt=s.simulation.dt,
         sample_every=int(round(s.sensing.sampling_period / s.simulation.dt)),
         dwell_steps=int(np.ceil(s.topology.dwell_time / s.simulation.dt - 1e-9)),
@@ -129,7 +129,7 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
         ideal_links=(s.faults.loss_model == "none" and s.faults.delay_steps == 0
                      and not np.isfinite(fail["stop_transmitting"]).any()),
         pair_sensing=use_tree(s.simulation.neighbor_search, n, len(s.obstacles)),
-        consensus=consensus_operator(arcs, n) if n > DENSE_MAX_AGENTS else None,
+        consensus=consensus_operator(arcs, n),
     )
 
 
@@ -188,7 +188,7 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
         if admitted_extra.any():
             nominal = nominal + dense_consensus_velocity(
                 xi, np.concatenate([xi, _forged(model, t)], axis=1), admitted_extra, gain=s.formation.gain)
-    ref_pos, ref_vel = evaluate(model.leader_track, t)                  # (B, 1, 2)
+    ref_pos, ref_vel = evaluate(model.leader_track, t)                  # (1, 1, 2), broadcast over B
     drive = ref_vel[:, 0] + s.leader.tracking_gain * (ref_pos[:, 0] - p[:, model.leader])
     if s.formation.feedforward:
         nominal = nominal + ref_vel

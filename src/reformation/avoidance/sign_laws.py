@@ -117,8 +117,20 @@ class _SignLaw:
         )
 
     def __call__(self, agent_pos, nominal_vel, perception):
+        known = perception.known
+        flat = np.flatnonzero(known)
+        if 4 * flat.size < known.size:
+            # few known pairs (the usual case): evaluate those only; the same numbers, as every
+            # other pair contributes an exact 0
+            B, N, M = known.shape
+            agent = flat // M
+            P = perception.position.reshape(-1, 2)[flat] - agent_pos.reshape(-1, 2)[agent]
+            V = nominal_vel.reshape(-1, 2)[agent] - perception.velocity.reshape(-1, 2)[flat]
+            out = np.zeros((B * N * M, 2))
+            out[flat] = self.pairwise(P, V, np.ones(flat.size, bool))
+            return out.reshape(B, N, M, 2).sum(axis=2)
         P, V = _relative(agent_pos, nominal_vel, perception)
-        return self.pairwise(P, V, perception.known).sum(axis=2)
+        return self.pairwise(P, V, known).sum(axis=2)
 
     def pair_push(self, agent_pos, nominal_vel, pairs):
         """The push from a :class:`reformation.sensing.PairPerception`: eqs. (4)-(8) on the
