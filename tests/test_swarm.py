@@ -117,4 +117,55 @@ def test_link_lengths_per_pair_equal_per_arc_and_links_down_by_hand():
 
 def test_model_builds_no_dense_matrix_for_a_large_swarm():
     model = build_model(lattice_swarm(5000, 10))
-    assert model.in_A is None and model.consensus is not None and model.pair_sensing
+    assert model.consensus.dense is None and model.pair_sensing
+
+
+def _admitted_dense_reference(p, senders, transmitting, arcs, comm_range):
+    """The admission rule of open trust written out densely: in range, not oneself, sending,
+    and not an arc of A."""
+    B, n = p.shape[:2]
+    in_range = np.linalg.norm(p[:, :, None] - senders[:, None], axis=-1) <= comm_range
+    in_range[:, np.arange(n), np.arange(n)] = False
+    sending = np.concatenate([transmitting, np.ones((B, senders.shape[1] - n), bool)], axis=1)
+    in_A = np.zeros((n, senders.shape[1]), bool)
+    in_A[arcs[:, 0], arcs[:, 1]] = True
+    return in_range & sending[:, None] & ~in_A[None]
+
+
+@pytest.mark.parametrize("mode", ["dense", "tree"])
+def test_open_trust_admission_equals_the_dense_rule(mode):
+    from reformation.simulate import _admit_extra
+    s = with_overrides(lattice_swarm(40, 0), {"topology.trust": "open", "simulation.neighbor_search": mode,
+                                              "intruders": [{"motion": "static", "position": [3.0, 3.0]}]})
+    model = build_model(s, batch=2)
+    rng = np.random.default_rng(4)
+    p = np.asarray(s.agents.positions)[None] + rng.normal(0, 0.6, (2, 40, 2))
+    transmitting = rng.random((2, 40)) < 0.8
+    got = _admit_extra(model, p, transmitting, 0.0)
+    dense = np.zeros((2, 40, 41), bool)
+    dense[got.episode, got.i, got.j] = True
+    senders = np.concatenate([p, np.broadcast_to([[[3.0, 3.0]]], (2, 1, 2))], axis=1)
+    ref = _admitted_dense_reference(p, senders, transmitting, model.arcs, s.topology.comm_range)
+    np.testing.assert_array_equal(dense, ref)
+    assert ref.any() and ref[:, :, 40].any()              # agents and the intruder were admitted
+
+
+def test_admitted_consensus_equals_the_dense_sum():
+    from reformation.formation import admitted_consensus_velocity, dense_consensus_velocity
+    from reformation.spatial import Pairs
+    rng = np.random.default_rng(7)
+    mask = rng.random((3, 20, 23)) < 0.2
+    xi, others = rng.normal(0, 1, (3, 20, 2)), rng.normal(0, 1, (3, 23, 2))
+    e, i, j = np.nonzero(mask)
+    got = admitted_consensus_velocity(xi, others, Pairs(e, i, j, np.zeros(len(e))), gain=0.8)
+    np.testing.assert_allclose(got, dense_consensus_velocity(xi, others, mask, gain=0.8), rtol=0, atol=1e-12)
+
+
+def test_open_trust_swarm_tree_equals_dense():
+    s = with_overrides(lattice_swarm(50, 8, seed=1, duration=5.0), {
+        "topology.trust": "open", "topology.comm_range": 3.5,
+        "intruders": [{"motion": "linear", "position": [0.0, 0.0], "velocity": [0.3, 0.3], "forged_offset": [2.0, 0.0]}]})
+    runs = [simulate(with_overrides(s, {"simulation.neighbor_search": m}), record=True) for m in ("dense", "tree")]
+    np.testing.assert_array_equal(runs[0].trajectory["positions"], runs[1].trajectory["positions"])
+    assert runs[0].metrics == runs[1].metrics
+    assert runs[0].metrics["extra_links"] > 0 and runs[0].metrics["intruder_links"] > 0

@@ -23,7 +23,7 @@ from reformation.geometry import norm2
 DENSE_MAX_AGENTS = 32   # formation_velocity uses dense (B, N, N) weights up to this N
 
 __all__ = ["arcs_from_adjacency", "formation_velocity", "dense_consensus_velocity", "formation_error", "scatter_add",
-           "ConsensusOperator", "consensus_operator"]
+           "ConsensusOperator", "consensus_operator", "admitted_consensus_velocity"]
 
 
 @dataclass(frozen=True)
@@ -137,6 +137,17 @@ def dense_consensus_velocity(xi_self: np.ndarray, xi_others: np.ndarray, admitte
     """
     w = admitted.astype(float)
     return gain * (np.einsum("bnk,bkd->bnd", w, xi_others) - w.sum(axis=2)[..., None] * xi_self)
+
+
+def admitted_consensus_velocity(xi_self: np.ndarray, xi_others: np.ndarray, admitted, *, gain: float) -> np.ndarray:
+    """:func:`dense_consensus_velocity` over admitted pairs: ``admitted`` has ``episode``,
+    ``i`` (receiver) and ``j`` (sender, an index into ``xi_others``) arrays, e.g. a
+    :class:`reformation.spatial.Pairs`. Cost linear in the number of pairs."""
+    B, n, _ = xi_self.shape
+    term = xi_others[admitted.episode, admitted.j] - xi_self[admitted.episode, admitted.i]
+    flat = admitted.episode * n + admitted.i
+    out = np.stack([np.bincount(flat, term[:, c], minlength=B * n) for c in range(2)], axis=-1)
+    return gain * out.reshape(B, n, 2)
 
 
 def formation_error(positions: np.ndarray, offsets: np.ndarray, leader: int) -> np.ndarray:

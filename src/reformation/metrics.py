@@ -47,7 +47,7 @@ class MetricsAccumulator:
 
     def __init__(self, *, batch, n_agents, arcs, adjacency, link_of_arc, n_links, dt,
                  obstacle_radius, agent_radius, protection_radius, settle_tolerance, restore_tolerance,
-                 search="auto"):
+                 search="auto", n_intruders=0):
         B, N, E = batch, n_agents, arcs.shape[0]
         self.arcs, self.adjacency, self.link_of_arc, self.n_links = arcs, adjacency, link_of_arc, n_links
         self.dt, self.obstacle_radius, self.agent_radius = dt, np.asarray(obstacle_radius, float), agent_radius
@@ -85,7 +85,8 @@ class MetricsAccumulator:
         self.outside_A = (adjacency[arcs[:, 0], arcs[:, 1]] == 0 if E and adjacency is not None
                           else np.zeros(E, bool))
         self.extra = np.zeros((B, E), bool)
-        self.extra_dense = None
+        self.extra_keys = np.zeros(0, np.int64)   # (episode, receiver, sender) ever admitted outside A
+        self.n_senders = N + n_intruders
         self.n_agents = N
         # large swarms: distances through KD-trees (reformation.spatial), same values as dense
         M = len(self.obstacle_radius)
@@ -111,7 +112,8 @@ class MetricsAccumulator:
                admitted_extra=None, infeasible=None):
         """``positions`` (B,N,2), ``obstacles`` (B,M,2), ``up`` (B,E), ``u_obs``/``velocity``
         (B,N,2), ``error`` (B,N): the state at time ``t`` and the command applied from it;
-        ``lost``/``silent`` (B,E) and ``admitted_extra`` (B,N,N+I) from communication."""
+        ``lost``/``silent`` (B,E) from communication and ``admitted_extra`` (pairs of episode,
+        receiver, sender; senders ``>= N`` are intruders) from the open-trust admission."""
         if lost is not None:
             self.packets_lost += lost.sum(axis=1)
             self.packets_sent += (up & ~silent).sum(axis=1)
@@ -119,7 +121,8 @@ class MetricsAccumulator:
         if infeasible is not None:
             self.infeasible_steps += infeasible
         if admitted_extra is not None:
-            self.extra_dense = admitted_extra if self.extra_dense is None else self.extra_dense | admitted_extra
+            keys = (admitted_extra.episode * self.n_agents + admitted_extra.i) * self.n_senders + admitted_extra.j
+            self.extra_keys = np.union1d(self.extra_keys, keys)
         B, N = error.shape
         self.steps += 1
         # clearance and collisions
@@ -236,6 +239,10 @@ class MetricsAccumulator:
         """One metrics dict per episode (plain Python types, JSON-ready)."""
         out = []
         pairs_txt = [f"{i + 1}-{j + 1}" for i, j in link_pairs]
+        B = len(self.min_clearance)
+        episode_of = self.extra_keys // (self.n_agents * self.n_senders)
+        extra_episode = np.bincount(episode_of, minlength=B)
+        intruder_episode = np.bincount(episode_of[self.extra_keys % self.n_senders >= self.n_agents], minlength=B)
         for b in range(len(self.min_clearance)):
             final_error = float(self.last_error[b].max()) if self.last_error is not None else 0.0
             arcs_down = int((~self.prev_up[b]).sum()) if self.prev_up is not None else 0
@@ -288,8 +295,8 @@ class MetricsAccumulator:
                 "arcs_down_at_end": arcs_down,
                 "max_simultaneous_outage": int(self.max_outage[b]),
                 "max_simultaneous_link_outage": int(self.max_link_outage[b]),
-                "extra_links": int(self.extra[b].sum()) + (int(self.extra_dense[b].sum()) if self.extra_dense is not None else 0),
-                "intruder_links": int(self.extra_dense[b, :, self.n_agents:].sum()) if self.extra_dense is not None else 0,
+                "extra_links": int(self.extra[b].sum()) + int(extra_episode[b]),
+                "intruder_links": int(intruder_episode[b]),
                 "packets_lost": int(self.packets_lost[b]),
                 "packet_loss_rate": float(self.packets_lost[b] / self.packets_sent[b]) if self.packets_sent[b] else 0.0,
                 "max_simultaneous_loss": int(self.max_loss[b]),

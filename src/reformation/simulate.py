@@ -23,12 +23,12 @@ from reformation import sensing as sensing_mod
 from reformation.communication import CommState, deliver, init_comm
 from reformation.avoidance import apply_law
 from reformation.formation import (
-    ConsensusOperator, consensus_operator, dense_consensus_velocity, formation_error,
+    ConsensusOperator, admitted_consensus_velocity, consensus_operator, formation_error,
     formation_velocity,
 )
 from reformation.metrics import MetricsAccumulator
 from reformation.scenario import DENSE_CHECK_MAX_AGENTS, Scenario, validate
-from reformation.spatial import use_tree
+from reformation.spatial import Pairs, pairs_within, use_tree
 from reformation.topology.links import LinkState, init_links, link_pairs, update_links
 from reformation.trajectories import Tracks, evaluate, make_tracks
 
@@ -53,7 +53,7 @@ class Model:
     link_of_arc: np.ndarray       # (E,)
     intruders: Tracks             # I tracks
     forged_offset: np.ndarray     # (I, 2)
-    in_A: np.ndarray | None       # (N, N + I) bool: receiver i admits sender k under the whitelist
+    arc_keys: np.ndarray          # (E,) sorted i * N + j of the arcs of A (the whitelist)
     stop_moving_time: np.ndarray  # (N,) inf where the agent never fails
     stop_transmitting_time: np.ndarray  # (N,)
     ideal_links: bool             # no loss, no delay, nobody stops transmitting
@@ -82,7 +82,7 @@ class StepInfo:
     perception: sensing_mod.Perception | sensing_mod.PairPerception
     lost: np.ndarray              # (B, E) in range but the packet was lost
     silent: np.ndarray            # (B, E) in range but the sender had stopped transmitting
-    admitted_extra: np.ndarray | None   # (B, N, N + I) senders admitted outside A, if checked
+    admitted_extra: Pairs | None  # (episode, receiver, sender) admitted outside A under open trust
     infeasible: np.ndarray | None = None  # (B, N) the law could not find a safe command
 
 
@@ -108,10 +108,6 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
     arcs = s.formation.arc_array()
     pairs, link_of_arc = link_pairs(arcs)
     n = s.agents.count
-    in_A = None                   # dense; only the admission check of intruders and open trust needs it
-    if s.intruders or s.topology.trust == "open":
-        in_A = np.zeros((n, n + len(s.intruders)), bool)
-        in_A[arcs[:, 0], arcs[:, 1]] = True
     fail = {mode: np.full(n, np.inf) for mode in ("stop_moving", "stop_transmitting")}
     for f in s.failures:
         fail[f.mode][f.agent - 1] = min(fail[f.mode][f.agent - 1], f.time)
@@ -125,7 +121,7 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
         link_pairs=pairs, link_of_arc=link_of_arc,
         intruders=make_tracks([o.track() for o in s.intruders], batch),
         forged_offset=np.asarray([o.forged_offset for o in s.intruders], float).reshape(-1, 2),
-        in_A=in_A, stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
+        arc_keys=np.sort(arcs[:, 0].astype(np.int64) * n + arcs[:, 1]), stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
         ideal_links=(s.faults.loss_model == "none" and s.faults.delay_steps == 0
                      and not np.isfinite(fail["stop_transmitting"]).any()),
         pair_sensing=use_tree(s.simulation.neighbor_search, n, len(s.obstacles)),
@@ -183,10 +179,10 @@ def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimSt
     nominal = formation_velocity(p, model.offsets, model.arcs, active, gain=s.formation.gain, received=received,
                                  operator=model.consensus)
     admitted_extra = None
-    if model.intruders.count or s.topology.trust == "open":
-        admitted_extra = _admit_extra(model, p, xi, transmitting, t)
-        if admitted_extra.any():
-            nominal = nominal + dense_consensus_velocity(
+    if s.topology.trust == "open":      # under the whitelist nothing outside A is ever admitted (eq. 11)
+        admitted_extra = _admit_extra(model, p, transmitting, t)
+        if len(admitted_extra):
+            nominal = nominal + admitted_consensus_velocity(
                 xi, np.concatenate([xi, _forged(model, t)], axis=1), admitted_extra, gain=s.formation.gain)
     ref_pos, ref_vel = evaluate(model.leader_track, t)                  # (1, 1, 2), broadcast over B
     drive = ref_vel[:, 0] + s.leader.tracking_gain * (ref_pos[:, 0] - p[:, model.leader])
@@ -211,20 +207,22 @@ def _forged(model: Model, t: float) -> np.ndarray:
     return pos + model.forged_offset[None]
 
 
-def _admit_extra(model: Model, p: np.ndarray, xi: np.ndarray, transmitting: np.ndarray, t: float) -> np.ndarray:
-    """Senders each agent admits outside A: none under ``whitelist`` (eq. 11), any
-    transmitting sender within R_c under ``open``. ``(B, N, N + I)``; dense in N."""
+def _admit_extra(model: Model, p: np.ndarray, transmitting: np.ndarray, t: float) -> Pairs:
+    """Senders each agent admits outside A under ``open`` trust: any transmitting sender
+    (agent or intruder) within R_c whose arc is not in A. Pairs ``(episode, receiver i,
+    sender k)``, ``k >= N`` an intruder, from :func:`reformation.spatial.pairs_within`."""
     s = model.scenario
     intr, _ = evaluate(model.intruders, t)
     senders = np.concatenate([p, intr], axis=1)
     n = p.shape[1]
-    in_range = norm2(p[:, :, None] - senders[:, None]) <= s.topology.comm_range
-    in_range[:, np.arange(n), np.arange(n)] = False
+    pr = pairs_within(p, senders, s.topology.comm_range, mode=s.simulation.neighbor_search)
     sending = np.concatenate([transmitting, np.ones((p.shape[0], senders.shape[1] - n), bool)], axis=1)
-    admitted = in_range & sending[:, None, :]
-    if s.topology.trust == "whitelist":
-        admitted &= model.in_A[None]
-    return admitted & ~model.in_A[None]
+    keep = (pr.i != pr.j) & sending[pr.episode, pr.j]
+    agent_sender = keep & (pr.j < n)
+    arc_key = pr.i[agent_sender] * n + pr.j[agent_sender]
+    at = np.minimum(np.searchsorted(model.arc_keys, arc_key), max(len(model.arc_keys) - 1, 0))
+    keep[agent_sender] = ~(model.arc_keys[at] == arc_key) if len(model.arc_keys) else True
+    return Pairs(pr.episode[keep], pr.i[keep], pr.j[keep], pr.distance[keep])
 
 
 @dataclass
@@ -263,7 +261,7 @@ def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarra
     acc = MetricsAccumulator(
         batch=B, n_agents=N, arcs=model.arcs, link_of_arc=model.link_of_arc,
         adjacency=s.formation.matrix if N <= DENSE_CHECK_MAX_AGENTS else None,
-        search=s.simulation.neighbor_search,
+        search=s.simulation.neighbor_search, n_intruders=model.intruders.count,
         n_links=len(model.link_pairs), dt=model.dt,
         obstacle_radius=[o.collision_radius for o in s.obstacles], agent_radius=s.agents.collision_radius,
         protection_radius=getattr(law, "protection_radius", s.sensing.detection_radius),
