@@ -89,22 +89,30 @@ def _lines_xy(rx, ry, vx, vy, cx, cy, combined_radius, time_horizon, time_step, 
         # line is then dropped: the inf and nan it makes are never selected.
         if any_collide:
             circle |= collide
-        inv_w = 1.0 / w_len
-        unit_x = wx * inv_w
-        unit_y = wy * inv_w
-        scale = R * inv_t - w_len                              # u = scale * unit_w
-        # Legs: the left one where det(p, w) > 0, else the right one. (det - 5e-324 is
-        # negative at det = 0 and keeps every other sign: copysign is then det > 0.)
-        leg = np.sqrt(np.maximum(dist_sq - r_sq, 0.0) if any_collide else dist_sq - r_sq)
-        signed_leg = np.copysign(leg, (rx * wy - ry * wx) - 5e-324)
-        inv_d = 1.0 / dist_sq
-        lx = (signed_leg * rx - R * ry) * inv_d
-        ly = (R * rx + signed_leg * ry) * inv_d
-        along = vx * lx + vy * ly                              # u = (v . d) d - v
-        dx = np.where(circle, unit_y, lx)
-        dy = np.where(circle, -unit_x, ly)
-        ux = np.where(circle, scale * unit_x, along * lx - vx)
-        uy = np.where(circle, scale * unit_y, along * ly - vy)
+        n_circle = np.count_nonzero(circle)
+        if n_circle or circle.size == 0:
+            inv_w = 1.0 / w_len
+            unit_x = wx * inv_w
+            unit_y = wy * inv_w
+            scale = R * inv_t - w_len                          # u = scale * unit_w
+            cdx, cdy, cux, cuy = unit_y, -unit_x, scale * unit_x, scale * unit_y
+        if n_circle < circle.size:
+            # Legs: the left one where det(p, w) > 0, else the right one. (det - 5e-324 is
+            # negative at det = 0 and keeps every other sign: copysign is then det > 0.)
+            leg = np.sqrt(np.maximum(dist_sq - r_sq, 0.0) if any_collide else dist_sq - r_sq)
+            signed_leg = np.copysign(leg, (rx * wy - ry * wx) - 5e-324)
+            inv_d = 1.0 / dist_sq
+            lx = (signed_leg * rx - R * ry) * inv_d
+            ly = (R * rx + signed_leg * ry) * inv_d
+            along = vx * lx + vy * ly                          # u = (v . d) d - v
+            ldx, ldy, lux, luy = lx, ly, along * lx - vx, along * ly - vy
+        if n_circle == circle.size:                            # every pair on its cut-off circle
+            dx, dy, ux, uy = cdx, cdy, cux, cuy
+        elif n_circle == 0:
+            dx, dy, ux, uy = ldx, ldy, lux, luy
+        else:
+            dx, dy = np.where(circle, cdx, ldx), np.where(circle, cdy, ldy)
+            ux, uy = np.where(circle, cux, lux), np.where(circle, cuy, luy)
     px = cx + responsibility * ux
     py = cy + responsibility * uy
     valid = (~collide | (w_len > 0)) if any_collide else None
@@ -747,8 +755,10 @@ class ORCALaw:
     -----
     The law is stateless: the "current velocity" of RVO2 is the nominal velocity, both for
     the agent itself and for its neighbours (so reciprocity assumes the neighbours would move
-    at their nominal velocities). Obstacles are discs of ``obstacle_radius`` moving at their
-    perceived velocities. All lines, obstacle lines included, are soft in the 3-D LP.
+    at their nominal velocities). :func:`orca_step` is RVO2's stateful step (lines from the
+    current velocities, the LP toward the preferred ones) on the same kernels. Obstacles are
+    discs of ``obstacle_radius`` moving at their perceived velocities. All lines, obstacle
+    lines included, are soft in the 3-D LP. Neighbours: :func:`neighbors` (``auto``).
 
     References
     ----------
