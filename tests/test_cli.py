@@ -63,6 +63,10 @@ def test_set_and_law_options(tmp_path):
     (["run", "paper-linear", "--set", "formation.adjacency=[[0,0,0,0,0],[0,0,0,0,0],[0,0,0,0,0],[0,0,0,0,0],[0,0,0,0,0]]"],
      "formation.adjacency must let the leader (agent 5) reach every agent along arcs of A; got no path to agents [1, 2, 3, 4]"),
     (["topology", "no-such-file.txt"], "INPUT must be"),
+    (["swarm", "--agents", "1", "--obstacles", "3"], "--agents must be an integer >= 2; got 1"),
+    (["swarm", "--agents", "20", "--obstacles", "-1"], "--obstacles must be an integer >= 0; got -1"),
+    (["swarm", "--agents", "20", "--obstacles", "2", "--duration", "0"], "--duration must be > 0 s; got 0.0"),
+    (["swarm", "--agents", "20", "--obstacles", "2", "--set", "topology.comm_range=0"], "topology.comm_range must be > 0"),
     (["topology", "paper-linear", "--root", "9"], "root must be an agent number between 1 and 5"),
 ])
 def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
@@ -138,3 +142,22 @@ def test_compare_command_writes_tables(tmp_path):
     assert "| paper-linear | paper |" in out
     code, _, err = run_cli("compare", "papr")
     assert code == 2 and "did you mean 'paper'" in err
+
+
+def test_swarm_command_writes_metrics_and_scenario(tmp_path):
+    out = tmp_path / "swarm"
+    assert main(["swarm", "--agents", "30", "--obstacles", "4", "--duration", "1", "--episodes", "2", "--out", str(out)]) == 0
+    summary = json.loads((out / "metrics.json").read_text())
+    assert summary["agents"] == 30 and summary["obstacles"] == 4 and len(summary["episode_metrics"]) == 2
+    assert summary["episode_metrics"][0]["steps"] == 20
+    assert (out / "scenario.toml").read_text().startswith('name = "lattice-swarm-30x4"')
+
+
+def test_written_files_get_the_usual_mode(tmp_path):
+    import os
+
+    from reformation.results import atomic_write_bytes
+    atomic_write_bytes(tmp_path / "x.json", b"{}")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert (tmp_path / "x.json").stat().st_mode & 0o777 == 0o666 & ~mask

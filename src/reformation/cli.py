@@ -3,6 +3,7 @@
 ``reformation run SCENARIO... [--out DIR] [--set KEY=VALUE]... [--law NAME] [--no-figures]``
 ``reformation scenarios``
 ``reformation topology INPUT [--root K] [--json]``
+``reformation swarm --agents N --obstacles M [--episodes B] [--duration T] [--law NAME] [--out DIR]``
 
 Bad input exits with status 2 and one line on stderr.
 """
@@ -57,7 +58,7 @@ def _summary(name: str, m: dict) -> str:
 
 def _cmd_run(args) -> int:
     from reformation.results import save_run
-    from reformation.scenario import load_scenario
+    from reformation.scenario import DENSE_CHECK_MAX_AGENTS, load_scenario
     from reformation.simulate import simulate
     from reformation.topology.resilience import fixed_root_resilience, step_bound_gershgorin, step_bound_spectral
 
@@ -67,13 +68,15 @@ def _cmd_run(args) -> int:
     for s in scenarios:
         out = base if (args.out and len(scenarios) == 1) else base / s.name
         result = simulate(s, progress=sys.stderr.isatty(), record=True)
-        predicted = fixed_root_resilience(s.formation.matrix, s.agents.leader_index)
-        A, root = s.formation.matrix, s.agents.leader_index
-        extra = {"predicted_resilience": predicted,
-                 "outage_exceeded_resilience": result.metrics["max_simultaneous_outage"] > predicted,
-                 "gain_dt": s.formation.gain * s.simulation.dt,
-                 "step_bound_gershgorin": _finite(step_bound_gershgorin(A)),
-                 "step_bound_spectral": _finite(step_bound_spectral(A, root))}
+        extra = {"gain_dt": s.formation.gain * s.simulation.dt}
+        predicted = None
+        if s.agents.count <= DENSE_CHECK_MAX_AGENTS:     # max-flow per agent and a dense eigen-solve
+            predicted = fixed_root_resilience(s.formation.matrix, s.agents.leader_index)
+            A, root = s.formation.matrix, s.agents.leader_index
+            extra.update({"predicted_resilience": predicted,
+                          "outage_exceeded_resilience": result.metrics["max_simultaneous_outage"] > predicted,
+                          "step_bound_gershgorin": _finite(step_bound_gershgorin(A)),
+                          "step_bound_spectral": _finite(step_bound_spectral(A, root))})
         if s.intruders:
             from reformation.security import intruder_effect
 
@@ -89,6 +92,41 @@ def _cmd_run(args) -> int:
                          predicted_resilience=predicted)
         print(_summary(s.name, metrics))
         print(f"  -> {out}/")
+    return 0
+
+
+def _cmd_swarm(args) -> int:
+    import time
+
+    from reformation.episodes import simulate_episodes
+    from reformation.results import atomic_write_bytes
+    from reformation.scenario import dumps, with_overrides
+    from reformation.swarm import lattice_swarm
+
+    for flag, value, low in (("--agents", args.agents, 2), ("--obstacles", args.obstacles, 0), ("--episodes", args.episodes, 1)):
+        if value < low:
+            raise InputError(f"{flag} must be an integer >= {low}; got {value}")
+    if not args.duration > 0:
+        raise InputError(f"--duration must be > 0 s; got {args.duration}")
+    s = lattice_swarm(args.agents, args.obstacles, seed=args.seed, duration=args.duration, law=args.law or "paper")
+    if args.set:
+        s = with_overrides(s, _parse_set(args.set))
+    t0 = time.perf_counter()
+    result = simulate_episodes(s, args.episodes, progress=sys.stderr.isatty())
+    elapsed = time.perf_counter() - t0
+    steps = s.simulation.steps + 1
+    out = Path(args.out) if args.out else Path("results") / s.name
+    out.mkdir(parents=True, exist_ok=True)
+    summary = {"scenario": s.name, "law": s.avoidance.law, "agents": s.agents.count, "obstacles": len(s.obstacles),
+               "episodes": args.episodes, "wall_time_s": elapsed, "ms_per_step": 1e3 * elapsed / steps,
+               "episode_metrics": result.episode_metrics}
+    atomic_write_bytes(out / "scenario.toml", dumps(s).encode())
+    atomic_write_bytes(out / "metrics.json", (json.dumps(summary, indent=1) + "\n").encode())
+    for b, m in enumerate(result.episode_metrics):
+        print(_summary(f"{s.name} episode {b}", {"law": s.avoidance.law, **m}))
+    print(f"  {steps} steps of {args.episodes} x {s.agents.count} agents in {elapsed:.1f} s "
+          f"({1e3 * elapsed / steps:.1f} ms per step, set-up and metrics included)")
+    print(f"  -> {out}/")
     return 0
 
 
@@ -193,6 +231,16 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--root", type=int, help="root agent, numbered from 1 (default: the scenario's leader, or 1)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=_cmd_topology)
+    w = sub.add_parser("swarm", help="a large swarm: N agents on a lattice (about 3 links each) crossed by M obstacles")
+    w.add_argument("--agents", type=int, required=True, help="N >= 2")
+    w.add_argument("--obstacles", type=int, required=True, help="M >= 0 linear obstacles")
+    w.add_argument("--episodes", type=int, default=1, help="B episodes in one batch (default 1)")
+    w.add_argument("--duration", type=float, default=10.0, help="simulated seconds (default 10)")
+    w.add_argument("--seed", type=int, default=0)
+    w.add_argument("--law", help="avoidance law (default paper)")
+    w.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field of the generated scenario")
+    w.add_argument("--out", help="output folder (default results/lattice-swarm-NxM)")
+    w.set_defaults(func=_cmd_swarm)
     from reformation.compare import add_compare_parser
 
     add_compare_parser(sub)
