@@ -127,9 +127,9 @@ def _window(start, n, warm, steps, with_rvo):
     _, present = neighbors(ours.pos[None], neighbor_distance=PARAMS["neighbor_distance"],
                            max_neighbors=PARAMS["max_neighbors"])
     mem = peak_memory_mb(ours.step)
-    deviation = float(np.abs(rvo.positions() - ours.pos).max()) if rvo else float("nan")
     med = statistics.median
-    return med(t_ours), (med(t_full) if rvo else None), (med(t_do) if rvo else None), mem, present.sum(-1).mean(), deviation
+    full, do = (med(t_full), med(t_do)) if rvo else (None, None)
+    return med(t_ours), full, do, mem, present.sum(-1).mean()
 
 
 def run(ns=(1000, 3000, 10000), steps=20, crossing_warm=20) -> str:
@@ -138,6 +138,7 @@ def run(ns=(1000, 3000, 10000), steps=20, crossing_warm=20) -> str:
         with_rvo = True
     except ImportError:
         with_rvo = False
+    Ours(*circle(100)).step()                   # imports (scipy.spatial) outside the timing
     out = [f"Machine: {machine()}.\n"]
     if not with_rvo:
         out.append("**pyrvo is not installed** (`pip install .[bench]`): only reformation's column is measured.\n")
@@ -145,7 +146,7 @@ def run(ns=(1000, 3000, 10000), steps=20, crossing_warm=20) -> str:
     for name, start, warm in (("early", circle, 0), ("crossing", crowd, crossing_warm)):
         rows, ts_ours, ts_do = [], [], []
         for n in ns:
-            t, full, do, mem, nbrs, dev = _window(start, n, warm, steps, with_rvo)
+            t, full, do, mem, nbrs = _window(start, n, warm, steps, with_rvo)
             ts_ours.append(t)
             ts_do.append(do)
             rows.append([n, f"{nbrs:.1f}", ms(t), ms(full), ms(do),

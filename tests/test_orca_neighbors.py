@@ -53,7 +53,8 @@ def as_lists(idx, present):
 
 
 @pytest.mark.parametrize("seed", range(6))
-@pytest.mark.parametrize(("B", "N", "k", "nd"), [(1, 200, 10, 1.0), (3, 90, 4, 2.5), (2, 70, 12, 0.6), (1, 300, 1, 0.4)])
+@pytest.mark.parametrize(("B", "N", "k", "nd"),
+                         [(1, 200, 10, 1.0), (3, 90, 4, 2.5), (2, 70, 12, 0.6), (1, 300, 1, 0.4)])
 def test_kdtree_matches_dense_random(seed, B, N, k, nd):
     pos = np.random.default_rng(seed).uniform(-5, 5, (B, N, 2))
     dense, tree = both(pos, nd, k)
