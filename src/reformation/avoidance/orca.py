@@ -822,7 +822,8 @@ class ORCALaw:
     def lines(self, agent_pos, nominal_vel, perception):
         """The ORCA lines of every agent: ``(point, direction (B, N, K, 2), valid (B, N, K),
         active (B, N))`` with ``K = M + min(max_neighbors, N - 1)``; obstacles first
-        (perception order), then neighbours, nearest first. Slots without a line are zero."""
+        (perception order), then neighbours, nearest first. Where ``valid`` is False the slot
+        holds no line (its numbers mean nothing)."""
         B, N, M = perception.known.shape
         px, py, dx, dy, valid, active = self._blocks(agent_pos, nominal_vel, perception, pad=True)
         K = valid.shape[0]
