@@ -28,7 +28,7 @@ from reformation.scenario import with_overrides  # noqa: E402
 from reformation.simulate import build_model, initial_state, step  # noqa: E402
 from reformation.swarm import lattice_swarm  # noqa: E402
 
-DENSE_MAX_PAIRS = 2_000_000        # the dense reference is run while N x M and N^2 / 2 stay below this
+DENSE_MAX_PAIRS = 5_000_000        # the dense reference is run while N x M and N^2 / 2 stay below this
 
 
 def _accumulator(model, B, N):

@@ -9,6 +9,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import bench_episodes  # noqa: E402
 import bench_law  # noqa: E402
+import bench_orca  # noqa: E402
+import bench_swarm  # noqa: E402
 from common import machine  # noqa: E402
 
 
@@ -28,10 +30,19 @@ def main() -> None:
         "online metrics only, beside B separate runs of one episode each (per-step cost from "
         "runs of 200 and 400 steps), and one measured full-length run of 10,000 episodes.\n",
         bench_episodes.run(),
-        "## Not measured yet\n",
-        "Large swarms (N = 10,000 to 100,000 agents, M = 100 to 1,000 obstacles) and ORCA "
-        "against `pyrvo` are not benchmarked yet. Sensing, the laws and the ORCA neighbour "
-        "search are dense in N x M and N x N; they need spatial indexing first (issue 5).\n",
+        "## Large swarms: KD-tree paths beside the dense reference\n",
+        "`benchmarks/bench_swarm.py`: `reformation.swarm.lattice_swarm` (N agents on a lattice, "
+        "about 3 links per agent, M linear obstacles, the paper law, eq. (3) estimates every 2 "
+        "steps), B = 1. \"step\" is `simulate.step`; \"+ metrics\" adds that step's online metrics. "
+        "The dense reference (`neighbor_search = \"dense\"`, same results) runs where its N x M and "
+        "N x N arrays stay small. `docs/swarms.md` describes the paths.\n",
+        bench_swarm.run(),
+        "## ORCA against RVO2 (pyrvo)\n",
+        "`benchmarks/bench_orca.py`: RVO2's circle scenario (neighbour distance 15, max neighbours "
+        "10, time horizon 10, radius 1.5, max speed 2, step 0.25 s), reformation's vectorised "
+        "`orca_step` beside `pyrvo` (the PyPI binding of the RVO2 C++ library, one thread) "
+        "driven from Python and its `do_step` alone, same states, same process.\n",
+        bench_orca.run(),
     ]
     out = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
     text = "\n".join(parts)

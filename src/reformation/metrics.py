@@ -93,7 +93,7 @@ class MetricsAccumulator:
         self.tree_obstacles = use_tree(search, N, M)
         self.tree_agents = use_tree(search, N, N)
         self.pairs_iu = None if self.tree_agents else np.triu_indices(N, 1)
-        self.nearest_list, self.pair_list = NearestList(skin=0.5), SelfPairList(skin=0.5)
+        self.nearest_list, self.pair_list = NearestList(skin=1.0), SelfPairList(skin=0.5)   # skins: measured
         self.collision_keys = np.zeros(0, np.int64)      # (episode, agent, obstacle) in contact
         self.agent_collision_keys = np.zeros(0, np.int64)  # (episode, i, j), i < j
         self.packets_lost = np.zeros(B, int)

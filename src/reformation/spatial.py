@@ -205,9 +205,6 @@ class NearestList:
         self.rebuilds = 0
 
     def _build(self, a, b, contact_radius, k: int = 8):
-        near = nearest_distance(a, b, mode="tree")
-        # the nearest point now, and any contact now, was within this radius at the build
-        radius = _inflated(1.0) * (np.maximum(near, contact_radius) + 2 * self.skin) + 1e-12
         es, is_, js = [], [], []
         for e in range(a.shape[0]):
             tree = cKDTree(b[e])
@@ -215,13 +212,16 @@ class NearestList:
             kk = min(k, b.shape[1])
             dist, idx = tree.query(a[e], k=kk)
             dist, idx = dist.reshape(len(a[e]), kk), idx.reshape(len(a[e]), kk)
-            inside = dist <= radius[e][:, None]
+            near = norm2(b[e][idx[:, 0]] - a[e])
+            # the nearest point now, and any contact now, was within this radius at the build
+            radius = _inflated(1.0) * (np.maximum(near, contact_radius) + 2 * self.skin) + 1e-12
+            inside = dist <= radius[:, None]
             more = np.flatnonzero(inside[:, -1]) if kk < b.shape[1] else np.zeros(0, np.int64)
             inside[more] = False
             owner, member = np.nonzero(inside)
             member = idx[owner, member]
             if more.size:        # crowded points: all within their radius, by ball query
-                o2, m2 = _flatten(tree.query_ball_point(a[e][more], radius[e][more], return_sorted=False))
+                o2, m2 = _flatten(tree.query_ball_point(a[e][more], radius[more], return_sorted=False))
                 owner, member = np.concatenate([owner, more[o2]]), np.concatenate([member, m2])
             es.append(np.full(len(owner), e, np.int64))
             is_.append(owner.astype(np.int64))
