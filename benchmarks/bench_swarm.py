@@ -36,7 +36,7 @@ def _accumulator(model, B, N):
     return MetricsAccumulator(
         batch=B, n_agents=N, arcs=model.arcs, adjacency=None, link_of_arc=model.link_of_arc,
         n_links=len(model.link_pairs), dt=model.dt, obstacle_radius=[o.collision_radius for o in s.obstacles],
-        agent_radius=s.agents.collision_radius, protection_radius=model.law.protection_radius,
+        agent_radius=s.agents.collision_radius, protection_radius=getattr(model.law, "protection_radius", s.sensing.detection_radius),
         settle_tolerance=s.metrics.settle_tolerance, restore_tolerance=s.metrics.restore_tolerance,
         search=s.simulation.neighbor_search)
 
@@ -71,8 +71,8 @@ def time_steps(scenario, *, steps=10, warmup=4, repeat=3, metrics=True):
     return float(np.median(windows)) * 1e3, peak
 
 
-def _row(n, m, steps):
-    s = lattice_swarm(n, m, duration=100.0)
+def _row(n, m, steps, law="paper"):
+    s = lattice_swarm(n, m, duration=100.0, law=law)
     tree = with_overrides(s, {"simulation.neighbor_search": "tree"})
     t_step, _ = time_steps(tree, steps=steps, metrics=False)
     t_all, peak = time_steps(tree, steps=steps, metrics=True)
@@ -90,7 +90,8 @@ HEADER = ["N", "M", "step [ms]", "steps/s", "agent-steps/s", "step + metrics [ms
           "speed-up", "peak MiB"]
 
 
-def run(ns=(1000, 3000, 10000, 30000, 100000), ms=(10, 100, 1000), steps=10) -> str:
+def run(ns=(1000, 3000, 10000, 30000, 100000), ms=(10, 100, 1000), steps=10,
+        laws=("paper", "corrected", "apf", "orca", "cbf", "none")) -> str:
     rows, t_steps, t_alls = [], [], []
     for n in ns:
         row, t_step, t_all = _row(n, max(1, n // 100), steps)
@@ -104,6 +105,11 @@ def run(ns=(1000, 3000, 10000, 30000, 100000), ms=(10, 100, 1000), steps=10) -> 
                f"step + metrics {fit_exponent(nd, [t_alls[k] for k in decade]):.2f} (1 = linear).\n")
     rows = [_row(10000, m, steps)[0] for m in ms]
     out += ["### Against M (N = 10,000)\n", table(HEADER, rows), ""]
+    rows = [[law] + _row(10000, 100, steps, law)[0] for law in laws]
+    out += ["### Per law (N = 10,000, M = 100)\n",
+            "`paper`, `corrected`, `apf` and `none` work on the known pairs; `orca` solves every agent's LP "
+            "against its 10 nearest agents (KD-tree) at every step, as RVO2 does; `cbf` acts only where an "
+            "obstacle is known (a closed form for one, a QP for more).\n", table(["law"] + HEADER, rows), ""]
     return "\n".join(out)
 
 
