@@ -41,10 +41,12 @@ def _accumulator(model, B, N):
         search=s.simulation.neighbor_search)
 
 
-def time_steps(scenario, *, steps=10, warmup=4, repeat=3, metrics=True):
-    """Median ms per step over ``repeat`` windows of ``steps`` steps, and the peak MiB."""
-    model = build_model(scenario)
-    state = initial_state(model)
+def time_steps(scenario, *, steps=10, warmup=4, repeat=3, metrics=True, batch=1):
+    """Median ms per step over ``repeat`` windows of ``steps`` steps, and the peak MiB
+    (``batch`` copies of the scenario's start, perturbed by 0.1 m so they differ)."""
+    model = build_model(scenario, batch)
+    start = np.asarray(scenario.agents.positions, float)[None]
+    state = initial_state(model, start + np.random.default_rng(1).normal(0, 0.1, (batch, *start.shape[1:])))
     B, N, _ = state.positions.shape
     acc = _accumulator(model, B, N) if metrics else None
     rng = np.random.default_rng(0)
@@ -91,7 +93,7 @@ HEADER = ["N", "M", "step [ms]", "steps/s", "agent-steps/s", "step + metrics [ms
 
 
 def run(ns=(1000, 3000, 10000, 30000, 100000), ms=(10, 100, 1000), steps=10,
-        laws=("paper", "corrected", "apf", "orca", "cbf", "none")) -> str:
+        laws=("paper", "corrected", "apf", "orca", "cbf", "none"), batches=(1, 4, 16)) -> str:
     rows, t_steps, t_alls = [], [], []
     for n in ns:
         row, t_step, t_all = _row(n, max(1, n // 100), steps)
@@ -105,6 +107,15 @@ def run(ns=(1000, 3000, 10000, 30000, 100000), ms=(10, 100, 1000), steps=10,
                f"step + metrics {fit_exponent(nd, [t_alls[k] for k in decade]):.2f} (1 = linear).\n")
     rows = [_row(10000, m, steps)[0] for m in ms]
     out += ["### Against M (N = 10,000)\n", table(HEADER, rows), ""]
+    rows = []
+    for B in batches:
+        s = with_overrides(lattice_swarm(1000, 10, duration=100.0), {"simulation.neighbor_search": "tree"})
+        t_all, peak = time_steps(s, steps=steps, batch=B)
+        rows.append([B, 1000, 10, f"{t_all:.2f}", f"{1e3 / t_all:.0f}", f"{B * 1000 * 1e3 / t_all:.3g}", f"{peak:.0f}"])
+    out += ["### Against B (N = 1,000, M = 10, tree paths)\n",
+            "The KD-tree and neighbour-list queries run one episode at a time, so their cost grows with B; "
+            "the rest of the step is batched.\n",
+            table(["B", "N", "M", "step + metrics [ms]", "steps/s", "agent-steps/s", "peak MiB"], rows), ""]
     rows = [[law] + _row(10000, 100, steps, law)[0] for law in laws]
     out += ["### Per law (N = 10,000, M = 100)\n",
             "`paper`, `corrected`, `apf` and `none` work on the known pairs; `orca` solves every agent's LP "

@@ -169,3 +169,35 @@ def test_open_trust_swarm_tree_equals_dense():
     np.testing.assert_array_equal(runs[0].trajectory["positions"], runs[1].trajectory["positions"])
     assert runs[0].metrics == runs[1].metrics
     assert runs[0].metrics["extra_links"] > 0 and runs[0].metrics["intruder_links"] > 0
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_small_formation_operator_equals_arc_sums(seed):
+    """N <= 32: the (A - D) matmul broadcast over the batch, with down arcs taken back out."""
+    from reformation.scenario import load_scenario
+    rng = np.random.default_rng(seed)
+    s = load_scenario("paper-linear")
+    arcs, off = s.formation.arc_array(), np.asarray(s.agents.offsets)
+    op = consensus_operator(arcs, 5)
+    assert op.dense is not None
+    p = rng.normal(0, 3, (64, 5, 2))
+    active = rng.random((64, len(arcs))) < 0.8
+    ref = formation_velocity(p, off, arcs, active, gain=1.3)
+    np.testing.assert_allclose(formation_velocity(p, off, arcs, active, gain=1.3, operator=op), ref, rtol=0, atol=1e-12)
+
+
+def _links_down_reference(up, link_of_arc, n_links):
+    out = np.zeros((up.shape[0], n_links), bool)
+    for b in range(up.shape[0]):
+        for e, link in enumerate(link_of_arc):
+            out[b, link] |= not up[b, e]
+    return out
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_links_down_equals_the_loop_reference(seed):
+    rng = np.random.default_rng(seed)
+    arcs = lattice_swarm(30, 0).formation.arc_array()
+    pairs, link_of_arc = link_pairs(arcs)
+    up = rng.random((5, len(arcs))) < 0.9
+    np.testing.assert_array_equal(links_down(up, link_of_arc, len(pairs)), _links_down_reference(up, link_of_arc, len(pairs)))
