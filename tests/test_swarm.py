@@ -37,8 +37,13 @@ def test_arcs_input_equals_the_adjacency_input():
 @pytest.mark.parametrize("bad,message", [
     ([[1, 1]], "formation.arcs must have no self-loop [i, i]; got [1, 1]"),
     ([[1, 2], [1, 2]], "formation.arcs must list each arc once; got [1, 2] more than once"),
-    ([[0, 2]], "formation.arcs entries must be agent numbers >= 1 (numbered from 1); got (0.0, 2.0)"),
+    ([[0, 2]], "formation.arcs entries must be agent numbers >= 1 (numbered from 1); got [0, 2]"),
     ([[1, 2, 3]], "formation.arcs must be a list of [receiver, sender] pairs; got [[1, 2, 3]]"),
+    ([[1, 2, 3, 4]], "formation.arcs must be a list of [receiver, sender] pairs; got [[1, 2, 3, 4]]"),
+    ([[1, 2], [3]], "formation.arcs must be a list of [receiver, sender] pairs; got [[1, 2], [3]]"),
+    ([[1.5, 2]], "formation.arcs entries must be agent numbers >= 1 (numbered from 1); got [1.5, 2]"),
+    ([["a", 2]], "formation.arcs must be a list of [receiver, sender] pairs; got [['a', 2]]"),
+    ("12", "formation.arcs must be a list of [receiver, sender] pairs; got '12'"),
 ])
 def test_bad_arcs_get_one_line_errors(bad, message):
     s = lattice_swarm(4, 0)

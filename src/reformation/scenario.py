@@ -74,25 +74,31 @@ def _adjacency(field_name, value):
 
 
 def _arcs(field_name, value):
+    pairs_msg = f"{field_name} must be a list of [receiver, sender] pairs; got {{}}"
     if not isinstance(value, (list, tuple, np.ndarray)):
-        raise InputError(f"{field_name} must be a list of [receiver, sender] pairs; got {value!r}")
+        raise InputError(pairs_msg.format(repr(value)))
+    if len(value) == 0:
+        return ()
     try:
-        arr = np.asarray(value, dtype=float).reshape(-1, 2) if len(value) else np.zeros((0, 2))
-    except (TypeError, ValueError):
-        raise InputError(f"{field_name} must be a list of [receiver, sender] pairs; got {value!r}") from None
-    if len(value) and np.asarray(value, dtype=object).shape != (len(value), 2):
-        raise InputError(f"{field_name} must be a list of [receiver, sender] pairs; got {value!r}")
-    if not np.all(np.isfinite(arr)) or np.any(arr != np.round(arr)) or np.any(arr < 1):
-        bad = next(tuple(r) for r in arr.tolist() if not all(math.isfinite(x) and x == round(x) and x >= 1 for x in r))
-        raise InputError(f"{field_name} entries must be agent numbers >= 1 (numbered from 1); got {bad}")
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):            # ragged rows, strings: NumPy's own errors
+        raise InputError(pairs_msg.format(repr(value))) from None
+    if arr.ndim != 2 or arr.shape[1] != 2:
+        raise InputError(pairs_msg.format(repr(value)))
+    bad = ~np.isfinite(arr).all(axis=1) | (arr != np.round(arr)).any(axis=1) | (arr < 1).any(axis=1)
+    if bad.any():
+        row = np.asarray(value, dtype=object)[np.flatnonzero(bad)[0]].tolist()
+        raise InputError(f"{field_name} entries must be agent numbers >= 1 (numbered from 1); got {row}")
     arr = arr.astype(np.int64)
     loops = arr[:, 0] == arr[:, 1]
     if loops.any():
         raise InputError(f"{field_name} must have no self-loop [i, i]; got {arr[loops][0].tolist()}")
-    if len(np.unique(arr, axis=0)) != len(arr):
-        u, c = np.unique(arr, axis=0, return_counts=True)
-        raise InputError(f"{field_name} must list each arc once; got {u[c > 1][0].tolist()} more than once")
-    return tuple(tuple(int(x) for x in r) for r in arr)
+    key = arr[:, 0] * (int(arr.max()) + 1) + arr[:, 1]
+    u, c = np.unique(key, return_counts=True)
+    if (c > 1).any():
+        dup = arr[np.flatnonzero(key == u[c > 1][0])[0]].tolist()
+        raise InputError(f"{field_name} must list each arc once; got {dup} more than once")
+    return tuple(map(tuple, arr.tolist()))
 
 
 @dataclass(frozen=True)
