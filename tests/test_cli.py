@@ -64,6 +64,7 @@ def test_set_and_law_options(tmp_path):
      "formation.adjacency must let the leader (agent 5) reach every agent along arcs of A; got no path to agents [1, 2, 3, 4]"),
     (["topology", "no-such-file.txt"], "INPUT must be"),
     (["swarm", "--agents", "1", "--obstacles", "3"], "--agents must be an integer >= 2; got 1"),
+    (["swarm", "--agents", "20", "--obstacles", "3", "--seed", "-1"], "--seed must be an integer >= 0; got -1"),
     (["swarm", "--agents", "20", "--obstacles", "-1"], "--obstacles must be an integer >= 0; got -1"),
     (["swarm", "--agents", "20", "--obstacles", "2", "--duration", "0"], "--duration must be > 0 s; got 0.0"),
     (["swarm", "--agents", "20", "--obstacles", "2", "--set", "topology.comm_range=0"], "topology.comm_range must be > 0"),

@@ -107,3 +107,33 @@ def test_neighbour_list_rebuilds_only_after_moving_more_than_the_skin():
     np.testing.assert_allclose(near[0], np.hypot([0.4, 1.4, 5.4], 2.0))
     nl.update(a + [0.6, 0.0], b, 0.1)       # 0.6 > skin: rebuilt
     assert nl.rebuilds == 2
+
+
+def test_self_pair_list_keeps_a_pair_that_rounding_puts_on_the_bound():
+    """Found by review: both points moved exactly the skin; without inflating the build radius
+    the pair rounded out of the list at the build and in at the query."""
+    sl = SelfPairList(skin=0.5)
+    a0 = np.array([[[2.7051457066515567, 5.8847344621594715], [4.1282853855103445, 7.289965209922168]]])
+    a1 = np.array([[[3.0609306263662535, 6.236042149100146], [3.772500465795648, 6.938657522981494]]])
+    sl.pairs(a0, 1.0)
+    _same(sl.pairs(a1, 1.0), self_pairs_within_dense(a1, 1.0))
+    assert sl.rebuilds == 1 and len(self_pairs_within_dense(a1, 1.0)) == 1
+
+
+def test_neighbour_lists_rebuild_when_the_shapes_change():
+    rng = np.random.default_rng(0)
+    a = rng.uniform(0, 3, (1, 30, 2))
+    sl = SelfPairList(skin=0.5)
+    sl.pairs(a, 0.8)
+    a3 = np.repeat(a, 3, axis=0) + rng.normal(0, 0.01, (3, 30, 2))
+    _same(sl.pairs(a3, 0.8), self_pairs_within_dense(a3, 0.8))
+    nl = NearestList(skin=0.5)
+    nl.update(a, np.zeros((1, 1, 2)), 0.1)
+    b2 = np.array([[[0.0, 0.0], [0.3, 0.0]]])
+    near, _ = nl.update(a, b2, 0.1)
+    np.testing.assert_array_equal(near, nearest_distance_dense(a, b2))
+
+
+def test_empty_batch():
+    assert len(pairs_within(np.zeros((0, 3, 2)), np.zeros((0, 2, 2)), 1.0, mode="tree")) == 0
+    assert len(self_pairs_within(np.zeros((0, 3, 2)), 1.0, mode="tree")) == 0

@@ -29,7 +29,7 @@ def test_about_three_links_per_agent():
 
 def test_arcs_input_equals_the_adjacency_input():
     s = lattice_swarm(25, 3, duration=4.0)
-    a = with_overrides(s, {"formation.arcs": [], "formation.adjacency": s.formation.matrix.tolist()})
+    a = with_overrides(s, {"formation.arcs": [], "formation.adjacency": s.adjacency_matrix().tolist()})
     assert np.array_equal(a.formation.arc_array(), s.formation.arc_array())
     assert simulate(a, record=False).metrics == simulate(s, record=False).metrics
 
@@ -37,11 +37,11 @@ def test_arcs_input_equals_the_adjacency_input():
 @pytest.mark.parametrize("bad,message", [
     ([[1, 1]], "formation.arcs must have no self-loop [i, i]; got [1, 1]"),
     ([[1, 2], [1, 2]], "formation.arcs must list each arc once; got [1, 2] more than once"),
-    ([[0, 2]], "formation.arcs entries must be agent numbers >= 1 (numbered from 1); got [0, 2]"),
+    ([[0, 2]], "formation.arcs entries must be agent numbers >= 1 (numbered from 1) and at most 2^53; got [0, 2]"),
     ([[1, 2, 3]], "formation.arcs must be a list of [receiver, sender] pairs; got [[1, 2, 3]]"),
     ([[1, 2, 3, 4]], "formation.arcs must be a list of [receiver, sender] pairs; got [[1, 2, 3, 4]]"),
     ([[1, 2], [3]], "formation.arcs must be a list of [receiver, sender] pairs; got [[1, 2], [3]]"),
-    ([[1.5, 2]], "formation.arcs entries must be agent numbers >= 1 (numbered from 1); got [1.5, 2]"),
+    ([[1.5, 2]], "formation.arcs entries must be agent numbers >= 1 (numbered from 1) and at most 2^53; got [1.5, 2]"),
     ([["a", 2]], "formation.arcs must be a list of [receiver, sender] pairs; got [['a', 2]]"),
     ("12", "formation.arcs must be a list of [receiver, sender] pairs; got '12'"),
 ])
@@ -52,12 +52,41 @@ def test_bad_arcs_get_one_line_errors(bad, message):
     assert str(err.value) == message
 
 
+def test_arcs_that_leave_agents_unreached_are_rejected_with_the_field_given():
+    """Found by review: the check used a matrix sized by the largest agent in the arcs."""
+    s = lattice_swarm(9, 0)
+    with pytest.raises(InputError, match=r"^formation.arcs must let the leader \(agent 1\) reach every agent along "
+                                         r"arcs of A; got no path to agents \[4, 5, 6, 7, 8, 9\]$"):
+        with_overrides(s, {"agents.leader": 1, "formation.arcs": [[2, 1], [3, 2]]})
+    assert s.adjacency_matrix().shape == (9, 9)
+    with pytest.raises(ValueError, match="use Scenario.adjacency_matrix"):
+        s.formation.matrix
+
+
+@pytest.mark.parametrize("bad,message", [
+    ([[True, 2]], "formation.arcs must be a list of [receiver, sender] pairs; got [[True, 2]]"),
+    ([["2", "1"]], "formation.arcs must be a list of [receiver, sender] pairs; got [['2', '1']]"),
+    ([[2, 1e19]], "formation.arcs entries must be agent numbers >= 1 (numbered from 1) and at most 2^53; got [2, 1e+19]"),
+])
+def test_arcs_reject_booleans_strings_and_huge_numbers(bad, message):
+    with pytest.raises(InputError) as err:
+        with_overrides(lattice_swarm(4, 0), {"formation.arcs": bad})
+    assert str(err.value) == message
+
+
+def test_lattice_swarm_takes_lists_of_tables_and_checks_the_seed():
+    s = lattice_swarm(9, 1, extra={"intruders": [{"motion": "static", "position": [1.0, 1.0]}]})
+    assert len(s.intruders) == 1
+    with pytest.raises(InputError, match=r"^seed must be an integer >= 0; got -1$"):
+        lattice_swarm(9, 1, seed=-1)
+
+
 def test_arcs_out_of_range_and_both_forms():
     s = lattice_swarm(4, 0)
     with pytest.raises(InputError, match=r"^formation.arcs entries must be agent numbers between 1 and 4; got 9$"):
         with_overrides(s, {"formation.arcs": [[2, 1], [9, 1]]})
-    with pytest.raises(InputError, match=r"^formation must give either adjacency or arcs, not both; got both$"):
-        with_overrides(s, {"formation.adjacency": s.formation.matrix.tolist()})
+    with pytest.raises(InputError, match=r"^formation must give either adjacency or arcs, not both; got both \(set the other to \[\] when overriding\)$"):
+        with_overrides(s, {"formation.adjacency": s.adjacency_matrix().tolist()})
 
 
 def test_large_swarm_checks_are_sparse():
@@ -206,3 +235,19 @@ def test_links_down_equals_the_loop_reference(seed):
     pairs, link_of_arc = link_pairs(arcs)
     up = rng.random((5, len(arcs))) < 0.9
     np.testing.assert_array_equal(links_down(up, link_of_arc, len(pairs)), _links_down_reference(up, link_of_arc, len(pairs)))
+
+
+@pytest.mark.parametrize("n", [5, 200])
+def test_operator_gives_exactly_zero_to_a_receiver_with_every_arc_down(n):
+    """Found by review: A xi - D xi minus the down arcs left about 1e-13 m/s at 1 km."""
+    s = lattice_swarm(n, 0)
+    arcs = s.formation.arc_array()
+    op = consensus_operator(arcs, n)
+    p = 1000.0 + np.random.default_rng(0).normal(0, 3, (2, n, 2))
+    active = np.ones((2, len(arcs)), bool)
+    receiver = arcs[0, 0]
+    active[1, arcs[:, 0] == receiver] = False
+    u = formation_velocity(p, np.asarray(s.agents.offsets), arcs, active, gain=1.0, operator=op)
+    assert np.all(u[1, receiver] == 0.0) and np.any(u[0, receiver] != 0.0)
+    ref = formation_velocity(p, np.asarray(s.agents.offsets), arcs, active, gain=1.0)
+    np.testing.assert_array_equal(u[1, receiver], ref[1, receiver])

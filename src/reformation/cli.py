@@ -71,8 +71,8 @@ def _cmd_run(args) -> int:
         extra = {"gain_dt": s.formation.gain * s.simulation.dt}
         predicted = None
         if s.agents.count <= DENSE_CHECK_MAX_AGENTS:     # max-flow per agent and a dense eigen-solve
-            predicted = fixed_root_resilience(s.formation.matrix, s.agents.leader_index)
-            A, root = s.formation.matrix, s.agents.leader_index
+            predicted = fixed_root_resilience(s.adjacency_matrix(), s.agents.leader_index)
+            A, root = s.adjacency_matrix(), s.agents.leader_index
             extra.update({"predicted_resilience": predicted,
                           "outage_exceeded_resilience": result.metrics["max_simultaneous_outage"] > predicted,
                           "step_bound_gershgorin": _finite(step_bound_gershgorin(A)),
@@ -103,7 +103,8 @@ def _cmd_swarm(args) -> int:
     from reformation.scenario import dumps, with_overrides
     from reformation.swarm import lattice_swarm
 
-    for flag, value, low in (("--agents", args.agents, 2), ("--obstacles", args.obstacles, 0), ("--episodes", args.episodes, 1)):
+    for flag, value, low in (("--agents", args.agents, 2), ("--obstacles", args.obstacles, 0),
+                             ("--episodes", args.episodes, 1), ("--seed", args.seed, 0)):
         if value < low:
             raise InputError(f"{flag} must be an integer >= {low}; got {value}")
     if not args.duration > 0:
@@ -167,7 +168,7 @@ def _cmd_topology(args) -> int:
     src = args.input
     if src in builtin_names() or src.endswith(".toml"):
         s = load_scenario(src)
-        A, default_root, label = s.formation.matrix, s.agents.leader, s.name
+        A, default_root, label = s.adjacency_matrix(), s.agents.leader, s.name
     else:
         A, default_root, label = _read_matrix(Path(src)), 1, src
     root = args.root if args.root is not None else default_root

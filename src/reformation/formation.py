@@ -34,6 +34,7 @@ class ConsensusOperator:
 
     matrix: object          # scipy.sparse.csr_matrix, a_ij
     degree: np.ndarray      # (N,) in-degree
+    indptr: np.ndarray      # (N + 1,) the arcs of receiver i are arcs[indptr[i]:indptr[i + 1]]
     dense: np.ndarray | None = None   # (N, N) A - D for small N: one broadcast matmul over B
 
 
@@ -41,9 +42,11 @@ def consensus_operator(arcs: np.ndarray, n: int) -> ConsensusOperator:
     from scipy.sparse import csr_matrix
 
     w = csr_matrix((np.ones(len(arcs)), (arcs[:, 0], arcs[:, 1])), shape=(n, n))
-    degree = np.bincount(arcs[:, 0], minlength=n).astype(float)
-    dense = w.toarray() - np.diag(degree) if n <= DENSE_MAX_AGENTS else None
-    return ConsensusOperator(matrix=w, degree=degree, dense=dense)
+    counts = np.bincount(arcs[:, 0], minlength=n)
+    if len(arcs) > 1 and not np.all(np.diff(arcs[:, 0] * n + arcs[:, 1]) > 0):
+        raise ValueError("consensus_operator needs the arcs sorted row-major, each once")
+    dense = w.toarray() - np.diag(counts) if n <= DENSE_MAX_AGENTS else None
+    return ConsensusOperator(matrix=w, degree=counts.astype(float), indptr=np.r_[0, np.cumsum(counts)], dense=dense)
 
 
 def arcs_from_adjacency(adjacency: np.ndarray) -> np.ndarray:
@@ -113,7 +116,9 @@ def formation_velocity(
 
 
 def _operator_velocity(shifted, arcs, arc_active, operator):
-    """``sum_j a'_ij (xi_j - xi_i)`` as ``A xi - D xi`` minus the terms of the arcs that are down."""
+    """``sum_j a'_ij (xi_j - xi_i)``: ``A xi - D xi`` for the receivers whose arcs are all up;
+    the receivers with an arc down (few) summed over their arcs again, as the arc-sum path
+    does, so a receiver with every arc down gets exactly 0."""
     B, n, _ = shifted.shape
     if operator.dense is not None:
         out = operator.dense @ shifted                                # (N, N) @ (B, N, 2)
@@ -122,10 +127,16 @@ def _operator_velocity(shifted, arcs, arc_active, operator):
         out = (operator.matrix @ cols).reshape(n, B, 2).transpose(1, 0, 2) - operator.degree[None, :, None] * shifted
     down_b, down_e = np.nonzero(~arc_active.astype(bool))
     if down_b.size:
-        i, j = arcs[down_e, 0], arcs[down_e, 1]
-        term = shifted[down_b, j] - shifted[down_b, i]
-        flat = down_b * n + i
-        out -= np.stack([np.bincount(flat, term[:, c], minlength=B * n) for c in range(2)], axis=-1).reshape(B, n, 2)
+        rows = np.unique(down_b * n + arcs[down_e, 0])               # flat (episode, receiver)
+        rb, ri = np.divmod(rows, n)
+        start, counts = operator.indptr[ri], operator.indptr[ri + 1] - operator.indptr[ri]
+        owner = np.repeat(np.arange(len(rows)), counts)
+        e = np.repeat(start, counts) + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+        b = rb[owner]
+        term = (shifted[b, arcs[e, 1]] - shifted[b, arcs[e, 0]]) * arc_active[b, e][:, None]
+        flat = out.reshape(B * n, 2)
+        flat[rows] = np.stack([np.bincount(owner, term[:, c], minlength=len(rows)) for c in range(2)], axis=-1)
+        out = flat.reshape(B, n, 2)
     return out
 
 

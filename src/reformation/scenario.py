@@ -80,15 +80,18 @@ def _arcs(field_name, value):
     if len(value) == 0:
         return ()
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):            # ragged rows, strings: NumPy's own errors
+        raw = np.asarray(value)
+        arr = raw.astype(float)
+    except (TypeError, ValueError):            # ragged rows: NumPy's own errors
         raise InputError(pairs_msg.format(repr(value))) from None
-    if arr.ndim != 2 or arr.shape[1] != 2:
+    if arr.ndim != 2 or arr.shape[1] != 2 or raw.dtype.kind not in "iuf" or any(
+            isinstance(x, (bool, np.bool_)) for row in value for x in row):
         raise InputError(pairs_msg.format(repr(value)))
-    bad = ~np.isfinite(arr).all(axis=1) | (arr != np.round(arr)).any(axis=1) | (arr < 1).any(axis=1)
+    bad = (~np.isfinite(arr).all(axis=1) | (arr != np.round(arr)).any(axis=1) | (arr < 1).any(axis=1)
+           | (arr > 2**53).any(axis=1))
     if bad.any():
         row = np.asarray(value, dtype=object)[np.flatnonzero(bad)[0]].tolist()
-        raise InputError(f"{field_name} entries must be agent numbers >= 1 (numbered from 1); got {row}")
+        raise InputError(f"{field_name} entries must be agent numbers >= 1 (numbered from 1) and at most 2^53; got {row}")
     arr = arr.astype(np.int64)
     loops = arr[:, 0] == arr[:, 1]
     if loops.any():
@@ -126,14 +129,25 @@ class FormationConfig:
 
     @property
     def matrix(self) -> np.ndarray:
-        """The dense adjacency ``(N, N)``; built from ``arcs`` when those are given."""
+        """The adjacency as given (``formation.adjacency``). A formation given as ``arcs`` has
+        no size of its own: use :meth:`matrix_for` or :meth:`Scenario.adjacency_matrix`."""
         if self.arcs and not self.adjacency:
-            a = self.arc_array()
-            n = int(a.max()) + 1
-            m = np.zeros((n, n), np.int8)
-            m[a[:, 0], a[:, 1]] = 1
-            return m
+            raise ValueError("formation is given as arcs; use Scenario.adjacency_matrix() or matrix_for(n)")
         return np.asarray(self.adjacency, dtype=np.int8)
+
+    def matrix_for(self, n: int) -> np.ndarray:
+        """The dense ``(n, n)`` adjacency, from ``adjacency`` or ``arcs``."""
+        if self.adjacency:
+            return self.matrix
+        m = np.zeros((n, n), np.int8)
+        a = self.arc_array()
+        m[a[:, 0], a[:, 1]] = 1
+        return m
+
+    @property
+    def field_name(self) -> str:
+        """``formation.arcs`` or ``formation.adjacency``: where the graph was given."""
+        return "formation.arcs" if self.arcs and not self.adjacency else "formation.adjacency"
 
     def arc_array(self) -> np.ndarray:
         """Arcs ``(E, 2)`` of ``(receiver, sender)``, 0-based, sorted row-major (as
@@ -263,6 +277,10 @@ class Scenario:
     failures: tuple = ()
     intruders: tuple = ()
 
+    def adjacency_matrix(self) -> np.ndarray:
+        """The dense ``(N, N)`` adjacency (``a_ij = 1``: agent j sends to agent i)."""
+        return self.formation.matrix_for(self.agents.count)
+
     def replace(self, **changes) -> "Scenario":
         """A copy with top-level fields replaced, validated again."""
         return validate(dataclasses.replace(self, **changes))
@@ -324,7 +342,8 @@ def validate(s: Scenario) -> Scenario:
     if not 1 <= s.agents.leader <= n:
         raise InputError(f"agents.leader must be between 1 and {n}; got {s.agents.leader}")
     if s.formation.adjacency and s.formation.arcs:
-        raise InputError("formation must give either adjacency or arcs, not both; got both")
+        raise InputError("formation must give either adjacency or arcs, not both; got both "
+                         "(set the other to [] when overriding)")
     if s.formation.arcs:
         top = int(np.asarray(s.formation.arcs).max())
         if top > n:
@@ -398,14 +417,14 @@ def _check_stability(s: Scenario) -> None:
         return _check_stability_sparse(s)
     from reformation.topology.resilience import min_arc_cut, reaches_all, step_bound_spectral
 
-    A, root = s.formation.matrix, s.agents.leader_index
+    A, root = s.adjacency_matrix(), s.agents.leader_index
     if not reaches_all(A, root):
         missing = [a + 1 for a in min_arc_cut(A, root).cut_off]
         raise InputError(
-            f"formation.adjacency must let the leader (agent {root + 1}) reach every agent along arcs of A; "
+            f"{s.formation.field_name} must let the leader (agent {root + 1}) reach every agent along arcs of A; "
             f"got no path to agents {missing}")
     h = s.formation.gain * s.simulation.dt
-    bound = step_bound_spectral(s.formation.matrix, s.agents.leader_index)
+    bound = step_bound_spectral(A, s.agents.leader_index)
     if not h < bound and not s.simulation.allow_unstable:
         raise InputError(
             f"formation.gain * simulation.dt must be < {bound:.6g} (exact spectral bound of the grounded "
@@ -430,7 +449,7 @@ def _check_stability_sparse(s: Scenario) -> None:
     if not reached.all():
         missing = (np.flatnonzero(~reached)[:10] + 1).tolist()
         raise InputError(
-            f"formation.arcs must let the leader (agent {root + 1}) reach every agent along arcs of A; "
+            f"{s.formation.field_name} must let the leader (agent {root + 1}) reach every agent along arcs of A; "
             f"got no path to {int((~reached).sum())} agents, first {missing}")
     h = s.formation.gain * s.simulation.dt
     d_max = int(np.bincount(arcs[:, 0], minlength=n).max()) if len(arcs) else 0

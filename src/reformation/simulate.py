@@ -260,7 +260,7 @@ def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarra
     law = model.law
     acc = MetricsAccumulator(
         batch=B, n_agents=N, arcs=model.arcs, link_of_arc=model.link_of_arc,
-        adjacency=s.formation.matrix if N <= DENSE_CHECK_MAX_AGENTS else None,
+        adjacency=s.adjacency_matrix() if N <= DENSE_CHECK_MAX_AGENTS else None,
         search=s.simulation.neighbor_search, n_intruders=model.intruders.count,
         n_links=len(model.link_pairs), dt=model.dt,
         obstacle_radius=[o.collision_radius for o in s.obstacles], agent_radius=s.agents.collision_radius,

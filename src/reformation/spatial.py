@@ -107,6 +107,8 @@ def pairs_within(a: np.ndarray, b: np.ndarray, radius: float, *, mode: str = "au
         es.append(np.full(len(i), e, np.int64))
         is_.append(i)
         js.append(j)
+    if not es:
+        return _empty()
     return _finish(a, b, np.concatenate(es), np.concatenate(is_), np.concatenate(js), radius)
 
 
@@ -179,10 +181,12 @@ class SelfPairList:
         self.rebuilds = 0
 
     def pairs(self, a: np.ndarray, radius: float) -> Pairs:
-        moved = np.inf if self.ref is None else float(norm2(a - self.ref).max(initial=0.0))
+        same = self.ref is not None and self.ref.shape == a.shape
+        moved = float(norm2(a - self.ref).max(initial=0.0)) if same else np.inf
         if moved > self.skin or radius > self.built_radius:
             # a pair within radius now was within radius + 2 * skin when the list was built
-            c = self.candidates = self_pairs_within(a, radius + 2 * self.skin, mode=self.mode)
+            # (inflated: the two distances are rounded, and the bound must hold for the rounded ones)
+            c = self.candidates = self_pairs_within(a, _inflated(radius + 2 * self.skin), mode=self.mode)
             self.flat = (c.episode * a.shape[1] + c.i, c.episode * a.shape[1] + c.j)
             self.ref, self.built_radius = a.copy(), radius
             self.rebuilds += 1
@@ -238,7 +242,7 @@ class NearestList:
         B, na, nb = a.shape[0], a.shape[1], b.shape[1]
         if nb == 0 or na == 0:
             return nearest_distance_dense(a, b), _empty()
-        if self.ref_a is None:
+        if self.ref_a is None or self.ref_a.shape != a.shape or self.ref_b.shape != b.shape:
             moved = np.inf
         else:
             moved = float(norm2(a - self.ref_a).max(initial=0.0) + norm2(b - self.ref_b).max(initial=0.0))

@@ -47,7 +47,8 @@ def lattice_swarm(n_agents: int, n_obstacles: int, *, seed: int = 0, spacing: fl
     law : str
         Avoidance law.
     extra : dict, optional
-        Further tables merged into the scenario (e.g. ``{"sensing": {"noise_std": 0.01}}``).
+        Further tables merged into the scenario (e.g. ``{"sensing": {"noise_std": 0.01}}``);
+        a list (``{"intruders": [...]}``) replaces that array of tables.
 
     Examples
     --------
@@ -57,6 +58,7 @@ def lattice_swarm(n_agents: int, n_obstacles: int, *, seed: int = 0, spacing: fl
     """
     n = _count("n_agents", n_agents, 2)
     m = _count("n_obstacles", n_obstacles, 0)
+    _count("seed", seed, 0)
     if not spacing > 0:
         raise InputError(f"spacing must be > 0; got {spacing!r}")
     cols = int(np.ceil(np.sqrt(n)))
@@ -89,5 +91,6 @@ def lattice_swarm(n_agents: int, n_obstacles: int, *, seed: int = 0, spacing: fl
                       for p, v in zip(o_pos, o_vel)],
     }
     for table, values in (extra or {}).items():
-        raw[table] = {**raw.get(table, {}), **values}
+        # tables are merged key by key; lists of tables ([[failures]], [[intruders]], ...) replace
+        raw[table] = {**raw.get(table, {}), **values} if isinstance(values, dict) else values
     return parse_scenario(raw)
