@@ -251,3 +251,12 @@ def test_operator_gives_exactly_zero_to_a_receiver_with_every_arc_down(n):
     assert np.all(u[1, receiver] == 0.0) and np.any(u[0, receiver] != 0.0)
     ref = formation_velocity(p, np.asarray(s.agents.offsets), arcs, active, gain=1.0)
     np.testing.assert_array_equal(u[1, receiver], ref[1, receiver])
+
+
+def test_a_moving_leader_tears_the_lattice_without_feedforward():
+    """Recorded behaviour of eq. (2) on a lattice: the leader's motion spreads only by
+    diffusion, so the links around it stretch past R_c; feed-forward keeps every link."""
+    without = simulate(lattice_swarm(400, 0, duration=20.0, feedforward=False), record=False).metrics
+    with_ff = simulate(lattice_swarm(400, 0, duration=20.0), record=False).metrics
+    assert without["links_broken"] == 7 and without["links_down_at_end"] == 5
+    assert with_ff["links_broken"] == 0 and with_ff["final_formation_error"] < 1e-9

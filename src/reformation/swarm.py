@@ -4,7 +4,11 @@
 square lattice (spacing ``spacing``), each linked to its right, upper and upper-right
 neighbours (both directions), so about three links (six arcs) per agent, and ``M`` obstacles in
 linear motion with random headings. The leader sits at the lattice centre and listens to
-nobody; the graph is given as ``formation.arcs`` (no ``N x N`` matrix is ever built).
+nobody; the graph is given as ``formation.arcs`` (no ``N x N`` matrix is ever built). The
+leader moves at (0.1, 0.1) m/s and broadcasts that velocity (``formation.feedforward``):
+without it the motion reaches the lattice only by diffusion through eq. (2), and the links
+around the leader stretch past R_c and break (7 links within 20 s with no obstacles, at
+N = 400 as at N = 1,100; none with feed-forward; ``tests/test_swarm.py``).
 
 It is the workload of ``benchmarks/bench_swarm.py`` and of the large-swarm equivalence tests.
 """
@@ -27,7 +31,7 @@ def _count(name: str, value, low: int) -> int:
 
 def lattice_swarm(n_agents: int, n_obstacles: int, *, seed: int = 0, spacing: float = 2.0,
                   obstacle_speed: tuple = (0.1, 0.5), duration: float = 10.0, law: str = "paper",
-                  extra: dict | None = None) -> Scenario:
+                  feedforward: bool = True, extra: dict | None = None) -> Scenario:
     """A swarm of ``n_agents`` on a lattice with ``n_obstacles`` linear obstacles.
 
     Parameters
@@ -46,6 +50,8 @@ def lattice_swarm(n_agents: int, n_obstacles: int, *, seed: int = 0, spacing: fl
         Simulated time, s (dt = 0.05 s).
     law : str
         Avoidance law.
+    feedforward : bool
+        Broadcast the leader's reference velocity to the followers (see above).
     extra : dict, optional
         Further tables merged into the scenario (e.g. ``{"sensing": {"noise_std": 0.01}}``);
         a list (``{"intruders": [...]}``) replaces that array of tables.
@@ -82,7 +88,7 @@ def lattice_swarm(n_agents: int, n_obstacles: int, *, seed: int = 0, spacing: fl
         "simulation": {"dt": 0.05, "duration": float(duration), "seed": int(seed)},
         "agents": {"positions": pos.tolist(), "offsets": (pos - pos[leader]).tolist(), "leader": leader + 1,
                    "collision_radius": 0.1},
-        "formation": {"gain": 1.0, "arcs": [[i + 1, j + 1] for i, j in arcs]},
+        "formation": {"gain": 1.0, "arcs": [[i + 1, j + 1] for i, j in arcs], "feedforward": bool(feedforward)},
         "leader": {"motion": "constant_velocity", "velocity": [0.1, 0.1]},
         "sensing": {"detection_radius": 1.0, "sampling_period": 0.1},
         "avoidance": {"law": law},

@@ -15,7 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
+from reformation.spatial import nearest_distance
 from reformation.topology.links import links_down
+
+# Above this many agents (links) the figures drop per-agent labels (per-link rows) and draw
+# lines as collections, so a swarm's figures take seconds, not minutes.
+LABEL_MAX = 40
 
 __all__ = ["save_figures", "encounter_times"]
 
@@ -44,7 +49,7 @@ def encounter_times(traj: dict, metrics: dict) -> tuple[float, float, float]:
     if down.max() > 0:
         during = t[int(np.argmax(down))]
     elif traj["obstacles"].shape[2]:
-        d = np.linalg.norm(traj["positions"][:, 0, :, None] - traj["obstacles"][:, 0, None], axis=-1).min(axis=(1, 2))
+        d = nearest_distance(traj["positions"][:, 0], traj["obstacles"][:, 0]).min(axis=1)   # time as the batch axis
         during = t[int(np.argmin(np.where(post, d, np.inf)))]
     else:
         during = t[len(t) // 2]
@@ -79,21 +84,23 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     fig, axes = plt.subplots(1, 3, figsize=(15, 5), sharex=True, sharey=True)
     lo = np.minimum(pos.reshape(-1, 2).min(0), obs.reshape(-1, 2).min(0) if obs.size else np.inf) - 1
     hi = np.maximum(pos.reshape(-1, 2).max(0), obs.reshape(-1, 2).max(0) if obs.size else -np.inf) + 1
+    from matplotlib.collections import LineCollection
+
+    small = n <= LABEL_MAX
     for ax, label, when in zip(axes, ("before", "during", "after"), times):
         k = _index(t, when)
-        ax.plot(pos[: k + 1, :, 0], pos[: k + 1, :, 1], lw=0.6, color="0.75")
+        ax.add_collection(LineCollection(pos[: k + 1].transpose(1, 0, 2), lw=0.6, color="0.75"))
         if obs.size:
-            ax.plot(obs[: k + 1, :, 0], obs[: k + 1, :, 1], lw=0.6, ls=":", color="tab:orange")
-        for li, (i, j) in enumerate(pairs):
-            xy = pos[k, [i, j]]
-            if link_up[k, li]:
-                ax.plot(xy[:, 0], xy[:, 1], color="tab:blue", lw=1.2)
-            else:
-                ax.plot(xy[:, 0], xy[:, 1], color="tab:red", lw=1.2, ls="--")
-        colors = ["tab:green" if a == leader else "tab:blue" for a in range(n)]
-        ax.scatter(pos[k, :, 0], pos[k, :, 1], c=colors, zorder=3, s=40)
-        for a in range(n):
-            ax.annotate(str(a + 1), pos[k, a], textcoords="offset points", xytext=(4, 4), fontsize=9)
+            ax.add_collection(LineCollection(obs[: k + 1].transpose(1, 0, 2), lw=0.6, ls=":", color="tab:orange"))
+        segments = pos[k][pairs]                                   # (L, 2, 2)
+        lw = 1.2 if small else 0.5
+        ax.add_collection(LineCollection(segments[link_up[k]], color="tab:blue", lw=lw))
+        ax.add_collection(LineCollection(segments[~link_up[k]], color="tab:red", lw=lw, ls="--"))
+        colors = np.where(np.arange(n) == leader, "tab:green", "tab:blue")
+        ax.scatter(pos[k, :, 0], pos[k, :, 1], c=colors, zorder=3, s=40 if small else max(1.0, 4000 / n))
+        if small:
+            for a in range(n):
+                ax.annotate(str(a + 1), pos[k, a], textcoords="offset points", xytext=(4, 4), fontsize=9)
         if obs.size:
             ax.scatter(obs[k, :, 0], obs[k, :, 1], marker="X", color="tab:orange", s=80, zorder=4)
             if protection_radius:
@@ -123,33 +130,42 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     fig.tight_layout()
     written.append(_save(fig, out_dir / "formation_error.png", plt))
 
-    # link timeline
-    fig, ax = plt.subplots(figsize=(8, 1.2 + 0.35 * max(len(pairs), 1)))
-    for li, (i, j) in enumerate(pairs):
-        down = ~link_up[:, li]
-        ax.fill_between(t, li - 0.4, li + 0.4, where=~down, color="tab:blue", step="mid", lw=0)
-        ax.fill_between(t, li - 0.4, li + 0.4, where=down, color="tab:red", step="mid", lw=0)
-    ax.set_yticks(range(len(pairs)), [f"{i + 1}-{j + 1}" for i, j in pairs])
+    # link timeline: a row per link, or for many links the count of links down
+    per_link = len(pairs) <= LABEL_MAX
+    fig, ax = plt.subplots(figsize=(8, 1.2 + 0.35 * max(len(pairs), 1)) if per_link else (8, 4))
+    if per_link:
+        for li, (i, j) in enumerate(pairs):
+            down = ~link_up[:, li]
+            ax.fill_between(t, li - 0.4, li + 0.4, where=~down, color="tab:blue", step="mid", lw=0)
+            ax.fill_between(t, li - 0.4, li + 0.4, where=down, color="tab:red", step="mid", lw=0)
+        ax.set_yticks(range(len(pairs)), [f"{i + 1}-{j + 1}" for i, j in pairs])
+        top = len(pairs) - 0.5
+    else:
+        ax.step(t, (~link_up).sum(axis=1), where="mid", color="tab:red", label=f"links down (of {len(pairs)})")
+        ax.set_ylabel("links of A down")
+        top = max(1, int((~link_up).sum(axis=1).max()))
     ax.set_xlabel("t [s]")
     if predicted_resilience is not None:
         outage = (~up).sum(axis=1)
         settled_at = metrics.get("settle_time")
         over = (outage > predicted_resilience) & (t >= (settled_at if settled_at is not None else np.inf))
         if over.any():
-            ax.fill_between(t, -0.5, len(pairs) - 0.5, where=over, color="k", alpha=0.15, step="mid", lw=0,
+            ax.fill_between(t, -0.5 if per_link else 0, top, where=over, color="k", alpha=0.15, step="mid", lw=0,
                             label=f"arcs down > resilience {predicted_resilience}")
-            ax.legend(loc="upper right", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="upper right", fontsize=8)
     settle = metrics.get("settle_time")
     if settle is not None:
         ax.axvline(settle, color="k", ls=":", lw=1)
-    ax.set_title(f"{title}: links of A (blue up, red down; dotted: settled)")
+    ax.set_title(f"{title}: links of A (blue up, red down; dotted: settled)" if per_link
+                 else f"{title}: links of A down (dotted: settled)")
     fig.tight_layout()
     written.append(_save(fig, out_dir / "links.png", plt))
 
     # clearance
     fig, ax = plt.subplots(figsize=(8, 4))
     if obs.size:
-        d = np.linalg.norm(pos[:, :, None] - obs[:, None], axis=-1).min(axis=(1, 2))
+        d = nearest_distance(pos, obs).min(axis=1)                 # time as the batch axis
         ax.plot(t, d, label="nearest agent-obstacle")
         if collision_radius is not None:
             ax.axhline(collision_radius, color="tab:red", ls="--", label=f"collision radius {collision_radius:g} m")
