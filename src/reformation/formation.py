@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reformation.geometry import norm2
+from reformation.geometry import norm2, sum_by_index
 
 DENSE_MAX_AGENTS = 32   # formation_velocity uses dense (B, N, N) weights up to this N
 
@@ -135,7 +135,7 @@ def _operator_velocity(shifted, arcs, arc_active, operator):
         b = rb[owner]
         term = (shifted[b, arcs[e, 1]] - shifted[b, arcs[e, 0]]) * arc_active[b, e][:, None]
         flat = out.reshape(B * n, 2)
-        flat[rows] = np.stack([np.bincount(owner, term[:, c], minlength=len(rows)) for c in range(2)], axis=-1)
+        flat[rows] = sum_by_index(owner, term, len(rows))
         out = flat.reshape(B, n, 2)
     return out
 
@@ -157,8 +157,7 @@ def admitted_consensus_velocity(xi_self: np.ndarray, xi_others: np.ndarray, admi
     B, n, _ = xi_self.shape
     term = xi_others[admitted.episode, admitted.j] - xi_self[admitted.episode, admitted.i]
     flat = admitted.episode * n + admitted.i
-    out = np.stack([np.bincount(flat, term[:, c], minlength=B * n) for c in range(2)], axis=-1)
-    return gain * out.reshape(B, n, 2)
+    return gain * sum_by_index(flat, term, B * n).reshape(B, n, 2)
 
 
 def formation_error(positions: np.ndarray, offsets: np.ndarray, leader: int) -> np.ndarray:

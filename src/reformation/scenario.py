@@ -153,8 +153,9 @@ class FormationConfig:
         """Arcs ``(E, 2)`` of ``(receiver, sender)``, 0-based, sorted row-major (as
         :func:`reformation.formation.arcs_from_adjacency` gives them)."""
         if self.adjacency:
-            i, j = np.nonzero(np.asarray(self.adjacency))
-            return np.stack([i, j], axis=1).astype(np.intp)
+            from reformation.formation import arcs_from_adjacency
+
+            return arcs_from_adjacency(self.adjacency)
         a = np.asarray(self.arcs, dtype=np.intp).reshape(-1, 2) - 1
         return a[np.lexsort((a[:, 1], a[:, 0]))]
 

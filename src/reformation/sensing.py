@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reformation.geometry import norm2
+from reformation.geometry import norm2, sum_by_index
 
 __all__ = ["SensingState", "Perception", "init_sensing", "sample", "perceive", "oracle",
            "PairSensingState", "PairPerception", "init_pair_sensing", "sample_pairs", "perceive_pairs", "oracle_pairs"]
@@ -185,8 +185,7 @@ class PairPerception:
         """Per-agent sums ``(B, N, 2)`` of per-pair vectors ``values`` ``(P, 2)``, in pair order."""
         B, N = self.shape[:2]
         flat = self.flat_agent
-        out = np.stack([np.bincount(flat, values[:, c], minlength=B * N) for c in range(2)], axis=-1)
-        return out.reshape(B, N, 2)
+        return sum_by_index(flat, values, B * N).reshape(B, N, 2)
 
     def dense(self) -> Perception:
         """The ``(B, N, M)`` :class:`Perception` (zeros where not known)."""

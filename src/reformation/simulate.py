@@ -121,7 +121,8 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
         link_pairs=pairs, link_of_arc=link_of_arc,
         intruders=make_tracks([o.track() for o in s.intruders], batch),
         forged_offset=np.asarray([o.forged_offset for o in s.intruders], float).reshape(-1, 2),
-        arc_keys=np.sort(arcs[:, 0].astype(np.int64) * n + arcs[:, 1]), stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
+        arc_keys=np.sort(arcs[:, 0].astype(np.int64) * n + arcs[:, 1]),
+        stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
         ideal_links=(s.faults.loss_model == "none" and s.faults.delay_steps == 0
                      and not np.isfinite(fail["stop_transmitting"]).any()),
         pair_sensing=use_tree(s.simulation.neighbor_search, n, len(s.obstacles)),

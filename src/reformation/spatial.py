@@ -75,6 +75,22 @@ def _flatten(lists) -> tuple[np.ndarray, np.ndarray]:
     return np.repeat(np.arange(len(lists)), counts), members
 
 
+def _tree(points: np.ndarray) -> cKDTree:
+    """A tree for one query: unbalanced and uncompacted builds twice as fast (measured)."""
+    return cKDTree(points, balanced_tree=False, compact_nodes=False, leafsize=32)
+
+
+def _per_episode(B: int, pairs_of) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(episode, i, j)`` from ``pairs_of(e) -> (i, j)`` for each episode, concatenated."""
+    found = [pairs_of(e) for e in range(B)]
+    if not found:
+        z = np.zeros(0, np.int64)
+        return z, z, z
+    episode = np.concatenate([np.full(len(i), e, np.int64) for e, (i, _) in enumerate(found)])
+    return (episode, np.concatenate([i for i, _ in found]).astype(np.int64),
+            np.concatenate([j for _, j in found]).astype(np.int64))
+
+
 def _inflated(radius: float) -> float:
     return radius * (1 + 1e-9) + 1e-12
 
@@ -98,18 +114,14 @@ def pairs_within(a: np.ndarray, b: np.ndarray, radius: float, *, mode: str = "au
     if na == 0 or nb == 0:
         return _empty()
     r = _inflated(radius)
-    es, is_, js = [], [], []
-    for e in range(B):
-        big_is_a = na >= nb
-        tree = cKDTree(a[e] if big_is_a else b[e], balanced_tree=False, compact_nodes=False, leafsize=32)
-        owner, member = _flatten(tree.query_ball_point(b[e] if big_is_a else a[e], r, return_sorted=False))
-        i, j = (member, owner) if big_is_a else (owner, member)
-        es.append(np.full(len(i), e, np.int64))
-        is_.append(i)
-        js.append(j)
-    if not es:
-        return _empty()
-    return _finish(a, b, np.concatenate(es), np.concatenate(is_), np.concatenate(js), radius)
+    big_is_a = na >= nb                     # the tree on the larger set, queried with the smaller
+
+    def pairs_of(e):
+        owner, member = _flatten(_tree(a[e] if big_is_a else b[e]).query_ball_point(
+            b[e] if big_is_a else a[e], r, return_sorted=False))
+        return (member, owner) if big_is_a else (owner, member)
+
+    return _finish(a, b, *_per_episode(B, pairs_of), radius)
 
 
 def self_pairs_within_dense(a: np.ndarray, radius: float) -> Pairs:
@@ -127,17 +139,12 @@ def self_pairs_within(a: np.ndarray, radius: float, *, mode: str = "auto") -> Pa
     if not use_tree(mode, n, n):
         return self_pairs_within_dense(a, radius)
     r = _inflated(radius)
-    es, is_, js = [], [], []
-    for e in range(B):
-        tree = cKDTree(a[e], balanced_tree=False, compact_nodes=False, leafsize=32)
-        ij = tree.query_pairs(r, output_type="ndarray").astype(np.int64)
-        i, j = np.minimum(ij[:, 0], ij[:, 1]), np.maximum(ij[:, 0], ij[:, 1])
-        es.append(np.full(len(i), e, np.int64))
-        is_.append(i)
-        js.append(j)
-    if not es:
-        return _empty()
-    return _finish(a, a, np.concatenate(es), np.concatenate(is_), np.concatenate(js), radius)
+
+    def pairs_of(e):
+        ij = _tree(a[e]).query_pairs(r, output_type="ndarray").astype(np.int64)
+        return ij.min(axis=1), ij.max(axis=1)
+
+    return _finish(a, a, *_per_episode(B, pairs_of), radius)
 
 
 def nearest_distance_dense(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -209,8 +216,7 @@ class NearestList:
         self.rebuilds = 0
 
     def _build(self, a, b, contact_radius, k: int = 8):
-        es, is_, js = [], [], []
-        for e in range(a.shape[0]):
+        def pairs_of(e):
             tree = cKDTree(b[e])
             # the k nearest of each point cover its candidates unless the k-th is within too
             kk = min(k, b.shape[1])
@@ -227,10 +233,9 @@ class NearestList:
             if more.size:        # crowded points: all within their radius, by ball query
                 o2, m2 = _flatten(tree.query_ball_point(a[e][more], radius[more], return_sorted=False))
                 owner, member = np.concatenate([owner, more[o2]]), np.concatenate([member, m2])
-            es.append(np.full(len(owner), e, np.int64))
-            is_.append(owner.astype(np.int64))
-            js.append(member.astype(np.int64))
-        e, i, j = np.concatenate(es), np.concatenate(is_), np.concatenate(js)
+            return owner, member
+
+        e, i, j = _per_episode(a.shape[0], pairs_of)
         order = np.lexsort((j, i, e))
         self.e, self.i, self.j = e[order], i[order], j[order]
         self.flat_a, self.flat_b = self.e * a.shape[1] + self.i, self.e * b.shape[1] + self.j
