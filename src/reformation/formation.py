@@ -125,7 +125,7 @@ def _operator_velocity(shifted, arcs, arc_active, operator):
     else:
         cols = shifted.transpose(1, 0, 2).reshape(n, 2 * B)         # episodes side by side
         out = (operator.matrix @ cols).reshape(n, B, 2).transpose(1, 0, 2) - operator.degree[None, :, None] * shifted
-    down_b, down_e = np.nonzero(~arc_active.astype(bool))
+    down_b, down_e = np.nonzero(~np.asarray(arc_active, dtype=bool))     # no copy for a bool array
     if down_b.size:
         rows = np.unique(down_b * n + arcs[down_e, 0])               # flat (episode, receiver)
         rb, ri = np.divmod(rows, n)
