@@ -14,8 +14,8 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import peak_memory_mb, table  # noqa: E402
 
-from reformation.episodes import Randomization, simulate_episodes  # noqa: E402
-from reformation.scenario import load_scenario  # noqa: E402
+from reformation.studies.episodes import Randomization, simulate_episodes  # noqa: E402
+from reformation.config.scenario import load_scenario  # noqa: E402
 
 
 def _timed(s, B, rand):

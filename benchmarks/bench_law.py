@@ -16,7 +16,7 @@ from common import fit_exponent, median_time, table  # noqa: E402
 from reference_paper_law import paper_push  # noqa: E402
 
 from reformation.avoidance import make_law  # noqa: E402
-from reformation.sensing import Perception  # noqa: E402
+from reformation.core.sensing import Perception  # noqa: E402
 
 
 def inputs(n, m, seed=0):

@@ -1,10 +1,10 @@
 """Large swarms: ms per step against N and M, KD-tree paths beside the dense reference.
 
-Workload: :func:`reformation.swarm.lattice_swarm` (N agents on a lattice, about 3 links per
+Workload: :func:`reformation.studies.swarm.lattice_swarm` (N agents on a lattice, about 3 links per
 agent, M linear obstacles, the paper law, eq. (3) estimates sampled every 2 steps). Each row
 times the same steps of one simulation through the tree paths (``neighbor_search = "tree"``)
 and, where the N x M and N x N arrays fit, through the dense reference
-(``neighbor_search = "dense"``), in the same process. "step" is :func:`reformation.simulate.step`
+(``neighbor_search = "dense"``), in the same process. "step" is :func:`reformation.sim.step`
 (obstacles, links, sensing, consensus, law, Euler); "+ metrics" adds the online metrics of
 that step (clearance, separation, contacts, formation error, link events). Set-up is not
 counted. Peak memory is tracemalloc's peak over the timed steps (NumPy buffers included).
@@ -22,11 +22,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import fit_exponent, table  # noqa: E402
 
-from reformation.formation import formation_error  # noqa: E402
+from reformation.core.formation import formation_error  # noqa: E402
 from reformation.metrics import MetricsAccumulator  # noqa: E402
-from reformation.scenario import with_overrides  # noqa: E402
-from reformation.simulate import build_model, initial_state, step  # noqa: E402
-from reformation.swarm import lattice_swarm  # noqa: E402
+from reformation.config.scenario import with_overrides  # noqa: E402
+from reformation.sim import build_model, initial_state, step  # noqa: E402
+from reformation.studies.swarm import lattice_swarm  # noqa: E402
 
 DENSE_MAX_PAIRS = 5_000_000        # the dense reference is run while N x M and N^2 / 2 stay below this
 

@@ -31,7 +31,7 @@ def main() -> None:
         "runs of 200 and 400 steps), and one measured full-length run of 10,000 episodes.\n",
         bench_episodes.run(),
         "## Large swarms: KD-tree paths beside the dense reference\n",
-        "`benchmarks/bench_swarm.py`: `reformation.swarm.lattice_swarm` (N agents on a lattice, "
+        "`benchmarks/bench_swarm.py`: `reformation.studies.swarm.lattice_swarm` (N agents on a lattice, "
         "about 3 links per agent, M linear obstacles, the paper law, eq. (3) estimates every 2 "
         "steps), B = 1. \"step\" is `simulate.step`; \"+ metrics\" adds that step's online metrics. "
         "The dense reference (`neighbor_search = \"dense\"`, same results) runs where its N x M and "

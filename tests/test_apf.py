@@ -8,7 +8,7 @@ import pytest
 
 from reformation.avoidance import make_law
 from reformation.avoidance.apf import MIN_DISTANCE, PotentialFieldLaw, repulsive_push
-from reformation.sensing import Perception
+from reformation.core.sensing import Perception
 
 
 def scene(obs_pos, obs_vel=None, known=None, agent=(0.0, 0.0), vel=(0.0, 0.0)):

@@ -1,4 +1,4 @@
-"""Tests for reformation.audit: Theorem 1 and Lemma 1 of the paper, checked by sampling.
+"""Tests for reformation.studies.audit: Theorem 1 and Lemma 1 of the paper, checked by sampling.
 
 Notation (NOTES.md): P = p_o - p_i, V = v_i - v_o, X = -P, a x b = a_x b_y - a_y b_x,
 d_m = |P x V| / |V|.
@@ -23,13 +23,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from reformation import audit
-from reformation.audit import AuditResult, approach_audit, audit_table, first_order_change, lemma1_audit
+from reformation.studies import audit
+from reformation.studies.audit import AuditResult, approach_audit, audit_table, first_order_change, lemma1_audit
 from reformation.avoidance import make_law
-from reformation.scenario import load_scenario, parse_scenario
-from reformation.simulate import simulate
+from reformation.config.scenario import load_scenario, parse_scenario
+from reformation.sim import simulate
 from reformation.topology.resilience import step_bound_spectral
-from reformation.validation import InputError
+from reformation.config.validation import InputError
 
 SAMPLES = 20000
 #: Share of sampled approach configurations where the paper law increases d_m, measured

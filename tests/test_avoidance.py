@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from degenerate import PV_CASES, pv_arrays
 from reformation.avoidance import law_names, make_law
 from reformation.avoidance.sign_laws import CorrectedLaw, NoAvoidance, PaperLaw, miss_distance, sgn0, sign_push
-from reformation.sensing import Perception
+from reformation.core.sensing import Perception
 
 DEFAULTS = dict(gain=0.5, protection_radius=0.8, min_axis_distance=0.5)
 

@@ -11,7 +11,7 @@ import pytest
 
 from reformation.avoidance import make_law
 from reformation.avoidance.cbf import BarrierLaw, barrier_constraints, cbf_filter, closest_feasible_qp
-from reformation.sensing import Perception
+from reformation.core.sensing import Perception
 
 DEF = dict(safety_distance=0.5, gamma=1.0, max_speed=10.0)
 
@@ -151,8 +151,8 @@ def test_no_warning_escapes():
 def test_in_the_simulator_keeps_the_safety_distance():
     # paper-linear with the barrier filter: the centre distance never drops below D_s = 0.5 m
     # (to within the Euler step and the estimated obstacle velocity).
-    from reformation.scenario import load_scenario
-    from reformation.simulate import simulate
+    from reformation.config.scenario import load_scenario
+    from reformation.sim import simulate
 
     m = simulate(load_scenario("paper-linear", law="cbf"), record=False).metrics
     assert m["min_clearance"] >= 0.5 - 1e-2

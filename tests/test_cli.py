@@ -157,7 +157,7 @@ def test_swarm_command_writes_metrics_and_scenario(tmp_path):
 def test_written_files_get_the_usual_mode(tmp_path):
     import os
 
-    from reformation.results import atomic_write_bytes
+    from reformation.outputs.save import atomic_write_bytes
     atomic_write_bytes(tmp_path / "x.json", b"{}")
     mask = os.umask(0)
     os.umask(mask)

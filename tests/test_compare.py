@@ -7,16 +7,17 @@ import statistics
 
 import pytest
 
-from reformation.audit import closed_loop_audit, parse_law_spec
+from reformation.studies.audit import closed_loop_audit, parse_law_spec
 from reformation.avoidance import law_names, switch_law
-from reformation.compare import (
-    METRICS, add_compare_parser, aggregate, compare, compare_runs, comparison_figures, default_laws,
+from reformation.studies.compare import (
+    METRICS, aggregate, compare, compare_runs, comparison_figures, default_laws,
     law_scenario, markdown_table, write_table,
 )
-from reformation.scenario import parse_scenario, scenario_to_dict
-from reformation.simulate import simulate
-from reformation.suites import make_suite
-from reformation.validation import InputError
+from reformation.cli.compare import add_compare_parser
+from reformation.config.scenario import parse_scenario, scenario_to_dict
+from reformation.sim import simulate
+from reformation.studies.suites import make_suite
+from reformation.config.validation import InputError
 
 LAWS = ["paper", "none"]
 

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from reformation.episodes import EpisodeStreams, Randomization, simulate_episodes
-from reformation.scenario import load_scenario
-from reformation.simulate import simulate
-from reformation.validation import InputError
+from reformation.studies.episodes import EpisodeStreams, Randomization, simulate_episodes
+from reformation.config.scenario import load_scenario
+from reformation.sim import simulate
+from reformation.config.validation import InputError
 
 NOISY = {"sensing.noise_std": 0.02, "simulation.duration": 60.0,
          "faults": {"loss_model": "gilbert_elliott", "good_to_bad": 0.05, "bad_to_good": 0.3,

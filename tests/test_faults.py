@@ -4,9 +4,9 @@ missed sensor samples. Expected values are computed by hand in the comments."""
 import numpy as np
 import pytest
 
-from reformation.communication import deliver, init_comm
-from reformation.scenario import FaultsConfig, load_scenario, parse_scenario
-from reformation.simulate import build_model, initial_state, simulate, step
+from reformation.core.communication import deliver, init_comm
+from reformation.config.scenario import FaultsConfig, load_scenario, parse_scenario
+from reformation.sim import build_model, initial_state, simulate, step
 
 ARCS = np.array([[1, 0], [0, 1]])        # a_21 and a_12: agents 1 <-> 2
 

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from degenerate import ARC_CASES
-from reformation.formation import arcs_from_adjacency, formation_error, formation_velocity, scatter_add
+from reformation.core.formation import arcs_from_adjacency, formation_error, formation_velocity, scatter_add
 
 # --- a 3-agent hand example -------------------------------------------------------------
 # Offsets Delta_0 = (0, 0), Delta_1 = (1, 0), Delta_2 = (0, 1); positions p_0 = (0, 0),

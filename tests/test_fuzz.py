@@ -12,10 +12,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from reformation.avoidance import law_names
-from reformation.scenario import load_scenario, parse_scenario, scenario_to_dict
-from reformation.simulate import simulate
-from reformation.topology.links import dense_adjacency
-from reformation.validation import InputError
+from reformation.config.scenario import load_scenario, parse_scenario, scenario_to_dict
+from reformation.sim import simulate
+from reformation.core.links import dense_adjacency
+from reformation.config.validation import InputError
 
 BASE = scenario_to_dict(load_scenario("paper-linear"))
 FIELDS = [(sec, key) for sec, table in BASE.items() if isinstance(table, dict) for key in table] + \
@@ -157,7 +157,7 @@ def test_bad_files_exit_2_with_one_line(tmp_path, text, needle):
 
 def test_interrupted_write_leaves_nothing_half_written(tmp_path, monkeypatch):
     import os
-    from reformation import results
+    from reformation.outputs import save as results
 
     r = simulate(load_scenario("paper-linear", {"simulation.duration": 1.0}))
     calls = []

@@ -8,8 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from reformation.formation import arcs_from_adjacency
-from reformation.topology.links import (
+from reformation.core.formation import arcs_from_adjacency
+from reformation.core.links import (
     arc_lengths, dense_adjacency, init_links, link_pairs, update_links,
 )
 
@@ -144,7 +144,7 @@ def test_links_never_outside_A(args):
 
 def test_links_down_matches_slow_reference():
     # Fast kernel (bincount) against a per-link loop: a link is down while any arc is.
-    from reformation.topology.links import link_pairs, links_down
+    from reformation.core.links import link_pairs, links_down
 
     rng = np.random.default_rng(7)
     arcs = np.array([[0, 1], [1, 0], [2, 0], [1, 2], [2, 1], [3, 2]])
@@ -158,7 +158,7 @@ def test_links_down_matches_slow_reference():
 def test_memoryless_fast_path_equals_general_rule():
     # h = 0, dwell 0 takes a shortcut; the general update with a tiny hysteresis and the
     # definition A' = A o 1[d <= R_c] must agree with it step after step.
-    from reformation.topology.links import arc_lengths, init_links, update_links
+    from reformation.core.links import arc_lengths, init_links, update_links
 
     rng = np.random.default_rng(3)
     arcs = np.array([[0, 1], [1, 0], [2, 1], [3, 2], [0, 3]])

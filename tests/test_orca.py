@@ -12,7 +12,7 @@ import pytest
 from reformation.avoidance import make_law
 from reformation.avoidance.checker import LawCheckError, check_law
 from reformation.avoidance.orca import ORCALaw, linear_program2, neighbors, orca_lines, solve_orca_lp
-from reformation.sensing import Perception
+from reformation.core.sensing import Perception
 
 S3 = math.sqrt(3.0)
 
@@ -251,8 +251,8 @@ def test_variants_pass_checker(params):
 def test_in_the_simulator_keeps_the_discs_apart():
     # paper-linear with ORCA (estimated obstacle velocities): the closest centre distance stays
     # at the combined radius 0.2 + 0.2 m, to within the Euler step's discretisation.
-    from reformation.scenario import load_scenario
-    from reformation.simulate import simulate
+    from reformation.config.scenario import load_scenario
+    from reformation.sim import simulate
 
     m = simulate(load_scenario("paper-linear", law="orca"), record=False).metrics
     assert m["min_clearance"] >= 0.4 - 1e-3

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from reformation.avoidance import orca
 from reformation.avoidance.orca import ORCALaw, neighbors, orca_step, orca_velocity
-from reformation.sensing import Perception
+from reformation.core.sensing import Perception
 
 
 def both(pos, nd, k):

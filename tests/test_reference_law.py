@@ -10,7 +10,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from reference_paper_law import paper_push  # noqa: E402
 
 from reformation.avoidance import make_law  # noqa: E402
-from reformation.sensing import Perception  # noqa: E402
+from reformation.core.sensing import Perception  # noqa: E402
 
 
 def _case(seed, B=3, N=6, M=4):

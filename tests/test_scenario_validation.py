@@ -8,11 +8,11 @@ import tomllib
 import numpy as np
 import pytest
 
-from reformation.scenario import (
+from reformation.config.scenario import (
     Scenario, apply_overrides, builtin_names, dumps, load_scenario, parse_scenario, scenario_to_dict,
     with_overrides,
 )
-from reformation.validation import InputError
+from reformation.config.validation import InputError
 
 BUILTINS = ["paper-broken", "paper-circular", "paper-linear"]
 

@@ -8,9 +8,9 @@ NumPy 2.4): recorded from the model, not tuned toward the paper.
 import numpy as np
 import pytest
 
-from reformation.scenario import load_scenario
-from reformation.simulate import simulate
-from reformation.topology.links import dense_adjacency
+from reformation.config.scenario import load_scenario
+from reformation.sim import simulate
+from reformation.core.links import dense_adjacency
 
 
 @pytest.fixture(scope="module")

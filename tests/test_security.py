@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from reformation.scenario import load_scenario
-from reformation.security import intruder_effect
-from reformation.simulate import simulate
+from reformation.config.scenario import load_scenario
+from reformation.studies.security import intruder_effect
+from reformation.sim import simulate
 
 # A static intruder near the formation's final position, broadcasting a reference 2 m
 # off in x and y (the formation parks around the leader's goal (6, 6)).

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from reformation.sensing import init_sensing, oracle, perceive, sample
+from reformation.core.sensing import init_sensing, oracle, perceive, sample
 
 TS = 0.125
 R = 1.0

@@ -1,12 +1,12 @@
-"""Pair-keyed sensing and pair perception against the dense reference (reformation.sensing)."""
+"""Pair-keyed sensing and pair perception against the dense reference (reformation.core.sensing)."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from reformation import sensing as S
+from reformation.core import sensing as S
 from reformation.avoidance import apply_law, law_names, make_law
-from reformation.episodes import EpisodeStreams
+from reformation.studies.episodes import EpisodeStreams
 
 
 def _run_both(seed, B=2, N=12, M=5, steps=12, noise=0.05, missed=0.3, streams=False):

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from reformation.scenario import parse_scenario, load_scenario
-from reformation.simulate import build_model, initial_state, simulate, step
+from reformation.config.scenario import parse_scenario, load_scenario
+from reformation.sim import build_model, initial_state, simulate, step
 
 
 def two_agent(**sections):
@@ -94,7 +94,7 @@ def test_link_out_of_range_freezes_follower_and_counts_outage():
 
 def test_collision_counted_once_per_contact():
     # A static obstacle on the follower's path to its slot, no avoidance: one contact.
-    from reformation.scenario import apply_overrides, scenario_to_dict
+    from reformation.config.scenario import apply_overrides, scenario_to_dict
     raw_obs = [{"motion": "static", "position": [-2.0, 0.5], "collision_radius": 0.2}]
     s = parse_scenario(apply_overrides(scenario_to_dict(two_agent()), {"obstacles": raw_obs}))
     m = simulate(s, record=False).metrics
@@ -104,7 +104,7 @@ def test_collision_counted_once_per_contact():
 
 
 def test_unstable_step_refused_unless_allowed():
-    from reformation.validation import InputError
+    from reformation.config.validation import InputError
     with pytest.raises(InputError, match="formation.gain \\* simulation.dt must be < 2"):
         two_agent(simulation={"dt": 2.5}, sensing={"sampling_period": 2.5}, leader={"tracking_gain": 0.0})
     s = two_agent(simulation={"dt": 2.5, "allow_unstable": True, "duration": 25.0}, sensing={"sampling_period": 2.5},

@@ -1,10 +1,10 @@
-"""The KD-tree neighbour search against the dense reference (reformation.spatial)."""
+"""The KD-tree neighbour search against the dense reference (reformation.core.spatial)."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from reformation.spatial import (
+from reformation.core.spatial import (
     nearest_distance, nearest_distance_dense, pairs_within, pairs_within_dense, self_pairs_within,
     self_pairs_within_dense, use_tree,
 )
@@ -72,7 +72,7 @@ def test_auto_picks_the_tree_only_when_large():
     assert use_tree("tree", 1, 1) and not use_tree("dense", 10**6, 10**6)
 
 
-from reformation.spatial import NearestList, SelfPairList  # noqa: E402
+from reformation.core.spatial import NearestList, SelfPairList  # noqa: E402
 
 
 @settings(max_examples=25, deadline=None)

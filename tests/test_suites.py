@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from reformation.scenario import load_scenario, parse_scenario, scenario_to_dict
-from reformation.suites import PAPER_NOISE_STD, make_suite, suite_names
+from reformation.config.scenario import load_scenario, parse_scenario, scenario_to_dict
+from reformation.studies.suites import PAPER_NOISE_STD, make_suite, suite_names
 from reformation.topology.resilience import step_bound_spectral
-from reformation.validation import InputError
+from reformation.config.validation import InputError
 
 
 def _dicts(suite):

@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from reformation.episodes import Randomization, simulate_episodes
-from reformation.formation import consensus_operator, formation_velocity
-from reformation.scenario import InputError, with_overrides
-from reformation.simulate import build_model, simulate
-from reformation.swarm import lattice_swarm
-from reformation.topology.links import arc_lengths, link_pairs, links_down
+from reformation.studies.episodes import Randomization, simulate_episodes
+from reformation.core.formation import consensus_operator, formation_velocity
+from reformation.config.scenario import InputError, with_overrides
+from reformation.sim import build_model, simulate
+from reformation.studies.swarm import lattice_swarm
+from reformation.core.links import arc_lengths, link_pairs, links_down
 
 
 def test_lattice_swarm_by_hand():
@@ -168,7 +168,7 @@ def _admitted_dense_reference(p, senders, transmitting, arcs, comm_range):
 
 @pytest.mark.parametrize("mode", ["dense", "tree"])
 def test_open_trust_admission_equals_the_dense_rule(mode):
-    from reformation.simulate import _admit_extra
+    from reformation.sim.step import _admit_extra
     s = with_overrides(lattice_swarm(40, 0), {"topology.trust": "open", "simulation.neighbor_search": mode,
                                               "intruders": [{"motion": "static", "position": [3.0, 3.0]}]})
     model = build_model(s, batch=2)
@@ -185,8 +185,8 @@ def test_open_trust_admission_equals_the_dense_rule(mode):
 
 
 def test_admitted_consensus_equals_the_dense_sum():
-    from reformation.formation import admitted_consensus_velocity, dense_consensus_velocity
-    from reformation.spatial import Pairs
+    from reformation.core.formation import admitted_consensus_velocity, dense_consensus_velocity
+    from reformation.core.spatial import Pairs
     rng = np.random.default_rng(7)
     mask = rng.random((3, 20, 23)) < 0.2
     xi, others = rng.normal(0, 1, (3, 20, 2)), rng.normal(0, 1, (3, 23, 2))
@@ -208,7 +208,7 @@ def test_open_trust_swarm_tree_equals_dense():
 @pytest.mark.parametrize("seed", range(4))
 def test_small_formation_operator_equals_arc_sums(seed):
     """N <= 32: the (A - D) matmul broadcast over the batch, with down arcs taken back out."""
-    from reformation.scenario import load_scenario
+    from reformation.config.scenario import load_scenario
     rng = np.random.default_rng(seed)
     s = load_scenario("paper-linear")
     arcs, off = s.formation.arc_array(), np.asarray(s.agents.offsets)

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from reformation.trajectories import evaluate, make_tracks
+from reformation.core.tracks import evaluate, make_tracks
 
 
 def at(spec, t, batch=1):
@@ -167,7 +167,7 @@ def test_velocity_is_central_difference_of_position(name, t):
 
 def test_mixed_tracks_equal_each_track_alone():
     # evaluate() computes only the kinds present; mixing kinds must not change any track.
-    from reformation.trajectories import evaluate, make_tracks
+    from reformation.core.tracks import evaluate, make_tracks
 
     specs = [dict(kind="circular", center=(7.6, 7.0), radius=0.4, omega=1.0),
              dict(kind="linear", origin=(5.0, 7.0), velocity=(-0.1, -0.1), start_time=1.0),

@@ -10,13 +10,13 @@ import math
 import networkx as nx
 import numpy as np
 
-from reformation.scenario import load_scenario
+from reformation.config.scenario import load_scenario
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from reformation.topology import resilience as R
-from reformation.validation import InputError
+from reformation.config.validation import InputError
 
 # ---------------------------------------------------------------------------------------
 # Graphs (0-based; a_ij = 1 means arc j -> i)

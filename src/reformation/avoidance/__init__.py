@@ -5,7 +5,7 @@ A law is a frozen dataclass whose fields are its parameters, called as
 ``law(agent_pos, nominal_vel, perception) -> u_obs``
 
 with ``agent_pos`` and ``nominal_vel`` ``(B, N, 2)``, ``perception`` a
-:class:`reformation.sensing.Perception` (``(B, N, M, ...)``) and the push ``u_obs``
+:class:`reformation.core.sensing.Perception` (``(B, N, M, ...)``) and the push ``u_obs``
 ``(B, N, 2)``, a velocity added to the nominal one. ``nominal_vel`` is the
 pre-avoidance velocity (formation term plus leader drive), so the relative velocity
 ``V = v_i - v_o`` does not chatter with the push (NOTES.md).
@@ -15,10 +15,10 @@ A law that can fail to find a safe command (a QP or LP that is infeasible) also 
 ``infeasible`` ``(B, N)`` bool; the simulator counts those agent-steps in the metrics
 (``infeasible_steps``) instead of letting them pass unnoticed.
 
-For large swarms the perception may be a :class:`reformation.sensing.PairPerception` (the
+For large swarms the perception may be a :class:`reformation.core.sensing.PairPerception` (the
 known (agent, obstacle) pairs only). A law that defines ``pair_push(agent_pos, nominal_vel,
 pairs) -> u_obs`` works on the pairs; any other law gets the padded ``(B, N, K)``
-:class:`~reformation.sensing.Perception` (:func:`apply_law` does the dispatch).
+:class:`~reformation.core.sensing.Perception` (:func:`apply_law` does the dispatch).
 
 Register a new law with :func:`register`; every registered law must pass
 :func:`reformation.avoidance.checker.check_law`.
@@ -26,7 +26,7 @@ Register a new law with :func:`register`; every registered law must pass
 
 from __future__ import annotations
 
-from reformation.validation import InputError, build, suggest
+from reformation.config.validation import InputError, build, suggest
 
 __all__ = ["register", "law_names", "law_class", "make_law", "switch_law", "apply_law"]
 
@@ -64,7 +64,7 @@ def make_law(name: str, params: dict | None = None, *, path: str = "avoidance"):
 def apply_law(law, agent_pos, nominal_vel, perception):
     """``(u_obs, infeasible)`` of ``law`` for a dense or a pair perception; ``infeasible`` is
     ``None`` for laws that cannot fail."""
-    from reformation.sensing import PairPerception
+    from reformation.core.sensing import PairPerception
 
     if isinstance(perception, PairPerception):
         if hasattr(law, "pair_push"):

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reformation.avoidance import register
-from reformation.validation import number
+from reformation.config.validation import number
 
 __all__ = ["PotentialFieldLaw", "repulsive_push", "MIN_DISTANCE", "cap_norm"]
 
@@ -132,7 +132,7 @@ class PotentialFieldLaw:
 
     Examples
     --------
-    >>> from reformation.sensing import Perception
+    >>> from reformation.core.sensing import Perception
     >>> law = PotentialFieldLaw(gain=1.0, influence_distance=1.0)
     >>> obs = Perception(position=np.array([[[[0.5, 0.0]]]]), velocity=np.zeros((1, 1, 1, 2)),
     ...                  known=np.ones((1, 1, 1), bool))
@@ -156,7 +156,7 @@ class PotentialFieldLaw:
         return cap_norm(u, self.max_speed)
 
     def pair_push(self, agent_pos, nominal_vel, pairs):
-        """The push from a :class:`reformation.sensing.PairPerception`, known pairs only."""
+        """The push from a :class:`reformation.core.sensing.PairPerception`, known pairs only."""
         X = pairs.gather(agent_pos) - pairs.position
         V = pairs.gather(nominal_vel) - pairs.velocity
         u = repulsive_push(X, V, np.ones(len(X), bool), gain=self.gain, influence_distance=self.influence_distance,

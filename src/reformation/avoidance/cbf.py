@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reformation.avoidance import register
-from reformation.validation import number
+from reformation.config.validation import number
 
 __all__ = ["BarrierLaw", "cbf_filter", "barrier_constraints", "closest_feasible_qp", "SLACK_WEIGHT", "TOLERANCE"]
 
@@ -182,7 +182,7 @@ def cbf_filter(agent_pos, nominal_vel, perception, *, safety_distance, gamma, ma
     Parameters
     ----------
     agent_pos, nominal_vel : ndarray, shape (B, N, 2)
-    perception : reformation.sensing.Perception
+    perception : reformation.core.sensing.Perception
         ``(B, N, M, ...)``; only known obstacles constrain.
     safety_distance : float
         ``D_s > 0``, m.
@@ -216,7 +216,7 @@ def cbf_filter(agent_pos, nominal_vel, perception, *, safety_distance, gamma, ma
     An agent at the origin heading at 1 m/s straight for a static obstacle 1 m away,
     ``D_s = 0.5``, ``gamma = 1``: ``-2 v_x >= -0.75`` caps the approach at 0.375 m/s.
 
-    >>> from reformation.sensing import Perception
+    >>> from reformation.core.sensing import Perception
     >>> obs = Perception(np.array([[[[1.0, 0.0]]]]), np.zeros((1, 1, 1, 2)), np.ones((1, 1, 1), bool))
     >>> u, bad = cbf_filter(np.zeros((1, 1, 2)), np.array([[[1.0, 0.0]]]), obs,
     ...                     safety_distance=0.5, gamma=1.0, max_speed=10.0)

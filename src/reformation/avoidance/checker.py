@@ -3,7 +3,7 @@
 Every law registered with :func:`reformation.avoidance.register` must pass
 :func:`check_law`. A law is called as ``law(agent_pos, nominal_vel, perception)`` with
 ``agent_pos`` and ``nominal_vel`` ``(B, N, 2)`` and ``perception`` a
-:class:`reformation.sensing.Perception` whose ``position`` and ``velocity`` are
+:class:`reformation.core.sensing.Perception` whose ``position`` and ``velocity`` are
 ``(B, N, M, 2)`` and ``known`` ``(B, N, M)`` bool; it returns the push ``(B, N, 2)``.
 
 The checks, each raising :class:`LawCheckError` (an ``AssertionError``) that names the
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reformation.sensing import Perception
+from reformation.core.sensing import Perception
 
 __all__ = ["LawCheckError", "check_law", "check_all_registered"]
 

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reformation.avoidance import register
-from reformation.validation import number, one_of
+from reformation.config.validation import number, one_of
 
 __all__ = ["ORCALaw", "orca_lines", "linear_program2", "linear_program3", "solve_orca_lp", "neighbors",
            "orca_velocity", "orca_step", "KDTREE_MIN_AGENTS"]
@@ -771,7 +771,7 @@ class ORCALaw:
     Two agents head-on at 1 m/s, 2 m apart: each takes half of the change.
 
     >>> law = ORCALaw(activation="always", time_horizon=2.0, radius=0.5)
-    >>> from reformation.sensing import Perception
+    >>> from reformation.core.sensing import Perception
     >>> none = Perception(np.zeros((1, 2, 0, 2)), np.zeros((1, 2, 0, 2)), np.zeros((1, 2, 0), bool))
     >>> u = law(np.array([[[0.0, 0.0], [2.0, 0.0]]]), np.array([[[1.0, 0.0], [-1.0, 0.0]]]), none)
     >>> np.allclose(u[0, 0], -u[0, 1])

@@ -21,10 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reformation.geometry import norm2
+from reformation.core.geometry import norm2
 
 from reformation.avoidance import register
-from reformation.validation import boolean, number, one_of
+from reformation.config.validation import boolean, number, one_of
 
 __all__ = ["PaperLaw", "CorrectedLaw", "NoAvoidance", "sgn0", "miss_distance", "sign_push"]
 
@@ -133,7 +133,7 @@ class _SignLaw:
         return self.pairwise(P, V, known).sum(axis=2)
 
     def pair_push(self, agent_pos, nominal_vel, pairs):
-        """The push from a :class:`reformation.sensing.PairPerception`: eqs. (4)-(8) on the
+        """The push from a :class:`reformation.core.sensing.PairPerception`: eqs. (4)-(8) on the
         known pairs only, summed per agent."""
         P = pairs.position - pairs.gather(agent_pos)
         V = pairs.gather(nominal_vel) - pairs.velocity

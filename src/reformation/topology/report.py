@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from reformation.topology.resilience import analyze, theorem2_verdict, validate_adjacency
-from reformation.validation import InputError
+from reformation.config.validation import InputError
 
 __all__ = ["topology_report", "report_text"]
 

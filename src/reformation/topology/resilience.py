@@ -58,7 +58,7 @@ import networkx as nx
 import numpy as np
 from networkx.algorithms.flow import edmonds_karp
 
-from reformation.validation import InputError
+from reformation.config.validation import InputError
 
 __all__ = [
     "ArcCut",

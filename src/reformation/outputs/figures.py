@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from reformation.spatial import nearest_distance
-from reformation.topology.links import links_down
+from reformation.core.spatial import nearest_distance
+from reformation.core.links import links_down
 
 # Above this many agents (links) the figures drop per-agent labels (per-link rows) and draw
 # lines as collections, so a swarm's figures take seconds, not minutes.
@@ -183,7 +183,7 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
 
 
 def _save(fig, path: Path, plt) -> Path:
-    from reformation.results import atomic_write_bytes
+    from reformation.outputs.save import atomic_write_bytes
     import io
 
     buf = io.BytesIO()

@@ -6,14 +6,13 @@ A scenario is a TOML file with the tables ``[simulation]``, ``[agents]``,
 files (``agents.leader``), as in the paper; the adjacency follows the paper's
 convention, ``a_ij = 1`` when agent j sends to agent i. Every key is checked: an
 unknown key names the nearest valid one, a bad value names the field, the constraint
-and the value. Built-in scenarios ship in ``reformation/scenarios``.
+and the value. Built-in scenarios ship in ``reformation/config/scenarios``.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from reformation.avoidance import make_law, switch_law
-from reformation.validation import (
+from reformation.config.validation import (
     InputError, boolean, build, check, number, one_of, optional, points, suggest, text, vector2,
 )
 
@@ -30,7 +29,7 @@ __all__ = [
     "Scenario", "SimulationConfig", "AgentsConfig", "FormationConfig", "LeaderConfig",
     "SensingConfig", "AvoidanceConfig", "TopologyConfig", "ObstacleConfig", "MetricsConfig",
     "builtin_names", "load_scenario", "parse_scenario", "scenario_to_dict", "dumps",
-    "apply_overrides", "with_overrides", "validate",
+    "apply_overrides", "with_overrides", "parse_assignments", "validate",
 ]
 
 _POS = number(gt=0)
@@ -151,9 +150,9 @@ class FormationConfig:
 
     def arc_array(self) -> np.ndarray:
         """Arcs ``(E, 2)`` of ``(receiver, sender)``, 0-based, sorted row-major (as
-        :func:`reformation.formation.arcs_from_adjacency` gives them)."""
+        :func:`reformation.core.formation.arcs_from_adjacency` gives them)."""
         if self.adjacency:
-            from reformation.formation import arcs_from_adjacency
+            from reformation.core.formation import arcs_from_adjacency
 
             return arcs_from_adjacency(self.adjacency)
         a = np.asarray(self.arcs, dtype=np.intp).reshape(-1, 2) - 1
@@ -465,7 +464,7 @@ def _check_stability_sparse(s: Scenario) -> None:
 
 
 def builtin_names() -> list[str]:
-    folder = resources.files("reformation") / "scenarios"
+    folder = resources.files("reformation.config") / "scenarios"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -481,7 +480,7 @@ def _read_raw(source: str | Path) -> tuple[dict, str]:
         if str(source) not in names:
             raise InputError(f"unknown scenario '{source}'{suggest(str(source), names)} "
                              f"(built-in: {', '.join(names)}; or give a .toml path)")
-        data = (resources.files("reformation") / "scenarios" / f"{source}.toml").read_bytes()
+        data = (resources.files("reformation.config") / "scenarios" / f"{source}.toml").read_bytes()
         label = str(source)
     try:
         raw = tomllib.loads(data.decode("utf-8"))
@@ -510,6 +509,21 @@ def _override(raw: dict, overrides: dict | None, law: str | None) -> dict:
         raw = dict(raw)
         raw["avoidance"] = switch_law(raw.get("avoidance", {}), law)
     return apply_overrides(raw, overrides) if overrides else raw
+
+
+def parse_assignments(items: list[str]) -> dict:
+    """``["KEY=VALUE", ...]`` (``--set`` on the command line) as overrides; a value is read as
+    TOML, a bare word as a string."""
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise InputError(f"--set must be KEY=VALUE (e.g. topology.comm_range=2.5); got {item!r}")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = value          # a bare word: a string
+    return out
 
 
 def apply_overrides(raw: dict, overrides: dict) -> dict:

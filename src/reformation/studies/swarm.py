@@ -1,6 +1,6 @@
 """Large-swarm scenarios: a lattice formation on a sparse graph crossed by moving obstacles.
 
-:func:`lattice_swarm` builds a :class:`~reformation.scenario.Scenario` with ``N`` agents on a
+:func:`lattice_swarm` builds a :class:`~reformation.config.scenario.Scenario` with ``N`` agents on a
 square lattice (spacing ``spacing``), each linked to its right, upper and upper-right
 neighbours (both directions), so about three links (six arcs) per agent, and ``M`` obstacles in
 linear motion with random headings. The leader sits at the lattice centre and listens to
@@ -17,8 +17,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from reformation.scenario import Scenario, parse_scenario
-from reformation.validation import InputError
+from reformation.config.scenario import Scenario, parse_scenario
+from reformation.config.validation import InputError
 
 __all__ = ["lattice_swarm"]
 

@@ -3,7 +3,7 @@
 A suite is a list of ``(label, seed_index, scenario)``: ``label`` names the kind of
 scenario (rows of a comparison table), ``seed_index`` runs from 0 to ``seeds - 1`` (the
 replicates averaged over), and every ``scenario`` has gone through
-:func:`reformation.scenario.parse_scenario`, so it is validated, including the
+:func:`reformation.config.scenario.parse_scenario`, so it is validated, including the
 stability bound (all suites use ``dt = 0.05`` s and formation gain 1, as the built-ins).
 
 Each ``(suite, label, seed_index)`` draws from its own generator,
@@ -12,7 +12,7 @@ extends one with fewer (the first replicates are the same) and one replicate doe
 change when another kind is added.
 
 The generated suites (``encounters``, ``crowd``) set ``avoidance.law = "none"`` with no
-parameters, so that switching the law (:func:`reformation.compare.law_scenario`,
+parameters, so that switching the law (:func:`reformation.studies.compare.law_scenario`,
 :func:`reformation.avoidance.switch_law`) carries nothing over and every law runs with
 its own defaults (the ``paper`` law's defaults are the built-ins' values). The
 ``paper`` suite keeps the built-ins' avoidance tables, as ``reformation run --law``
@@ -52,8 +52,8 @@ import math
 
 import numpy as np
 
-from reformation.scenario import Scenario, builtin_names, load_scenario, parse_scenario, scenario_to_dict
-from reformation.validation import InputError, suggest
+from reformation.config.scenario import Scenario, builtin_names, load_scenario, parse_scenario, scenario_to_dict
+from reformation.config.validation import InputError, suggest
 
 __all__ = ["suite_names", "make_suite", "PAPER_NOISE_STD"]
 

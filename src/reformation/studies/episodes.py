@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reformation.scenario import Scenario
-from reformation.simulate import SimulationResult, simulate
-from reformation.validation import InputError, build, check, number
+from reformation.config.scenario import Scenario
+from reformation.sim import SimulationResult, simulate
+from reformation.config.validation import InputError, build, check, number
 
 __all__ = ["Randomization", "EpisodeStreams", "simulate_episodes"]
 
@@ -74,7 +74,7 @@ def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,
                       progress: bool = False) -> SimulationResult:
     """Run ``episodes`` (a count, or the episode indices) of ``scenario`` as one batch.
 
-    Returns a :class:`~reformation.simulate.SimulationResult` whose ``episode_metrics``
+    Returns a :class:`~reformation.sim.SimulationResult` whose ``episode_metrics``
     follow the order of ``episodes``. ``seed`` defaults to ``simulation.seed``.
     """
     check(randomization, "randomization")

@@ -13,25 +13,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import tomllib
 from pathlib import Path
 
-from reformation.validation import InputError
+from reformation.config.scenario import parse_assignments
+from reformation.config.validation import InputError
 
 __all__ = ["main"]
-
-
-def _parse_set(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key:
-            raise InputError(f"--set must be KEY=VALUE (e.g. topology.comm_range=2.5); got {item!r}")
-        try:
-            out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            out[key.strip()] = value          # a bare word: a string
-    return out
 
 
 def _summary(name: str, m: dict) -> str:
@@ -57,12 +44,12 @@ def _summary(name: str, m: dict) -> str:
 
 
 def _cmd_run(args) -> int:
-    from reformation.results import save_run
-    from reformation.scenario import DENSE_CHECK_MAX_AGENTS, load_scenario
-    from reformation.simulate import simulate
+    from reformation.outputs.save import save_run
+    from reformation.config.scenario import DENSE_CHECK_MAX_AGENTS, load_scenario
+    from reformation.sim import simulate
     from reformation.topology.resilience import fixed_root_resilience, step_bound_gershgorin, step_bound_spectral
 
-    overrides = _parse_set(args.set or [])
+    overrides = parse_assignments(args.set or [])
     scenarios = [load_scenario(src, overrides, law=args.law) for src in args.scenario]   # validate all first
     base = Path(args.out) if args.out else Path("results")
     for s in scenarios:
@@ -78,12 +65,12 @@ def _cmd_run(args) -> int:
                           "step_bound_gershgorin": _finite(step_bound_gershgorin(A)),
                           "step_bound_spectral": _finite(step_bound_spectral(A, root))})
         if s.intruders:
-            from reformation.security import intruder_effect
+            from reformation.studies.security import intruder_effect
 
             extra.update(intruder_effect(s))
         metrics = save_run(result, out, extra_metrics=extra)
         if not args.no_figures:
-            from reformation.viz import save_figures
+            from reformation.outputs import save_figures
 
             law = result.model.law
             save_figures(result.trajectory, metrics, out, title=s.name,
@@ -98,10 +85,10 @@ def _cmd_run(args) -> int:
 def _cmd_swarm(args) -> int:
     import time
 
-    from reformation.episodes import simulate_episodes
-    from reformation.results import atomic_write_bytes
-    from reformation.scenario import dumps, with_overrides
-    from reformation.swarm import lattice_swarm
+    from reformation.studies.episodes import simulate_episodes
+    from reformation.outputs.save import atomic_write_bytes
+    from reformation.config.scenario import dumps, with_overrides
+    from reformation.studies.swarm import lattice_swarm
 
     for flag, value, low in (("--agents", args.agents, 2), ("--obstacles", args.obstacles, 0),
                              ("--episodes", args.episodes, 1), ("--seed", args.seed, 0)):
@@ -111,7 +98,7 @@ def _cmd_swarm(args) -> int:
         raise InputError(f"--duration must be > 0 s; got {args.duration}")
     s = lattice_swarm(args.agents, args.obstacles, seed=args.seed, duration=args.duration, law=args.law or "paper")
     if args.set:
-        s = with_overrides(s, _parse_set(args.set))
+        s = with_overrides(s, parse_assignments(args.set))
     t0 = time.perf_counter()
     result = simulate_episodes(s, args.episodes, progress=sys.stderr.isatty())
     elapsed = time.perf_counter() - t0
@@ -136,7 +123,7 @@ def _finite(x: float):
 
 
 def _cmd_scenarios(args) -> int:
-    from reformation.scenario import builtin_names, load_scenario
+    from reformation.config.scenario import builtin_names, load_scenario
 
     names = builtin_names()
     width = max(len(n) for n in names)
@@ -162,7 +149,7 @@ def _read_matrix(path: Path):
 
 
 def _cmd_topology(args) -> int:
-    from reformation.scenario import builtin_names, load_scenario
+    from reformation.config.scenario import builtin_names, load_scenario
     from reformation.topology.report import report_text, topology_report
 
     src = args.input
@@ -181,14 +168,14 @@ def _cmd_topology(args) -> int:
 
 
 def _cmd_audit(args) -> int:
-    from reformation.audit import approach_audit
+    from reformation.studies.audit import approach_audit
 
     laws = [x for x in args.laws.split(",") if x]
     results = [approach_audit(law, samples=args.samples, seed=args.seed) for law in laws]
     rows = [r.as_row() for r in results]
     loop_rows = []
     if args.closed_loop:
-        from reformation.audit import closed_loop_audit
+        from reformation.studies.audit import closed_loop_audit
 
         loop_rows = closed_loop_audit(laws, encounters=args.closed_loop, seed=args.seed)
     if args.json:
@@ -242,7 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field of the generated scenario")
     w.add_argument("--out", help="output folder (default results/lattice-swarm-NxM)")
     w.set_defaults(func=_cmd_swarm)
-    from reformation.compare import add_compare_parser
+    from reformation.cli.compare import add_compare_parser
 
     add_compare_parser(sub)
     a = sub.add_parser("audit", help="Theorem 1 audit: how often each law increases d_m, with counterexamples")

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reformation.geometry import norm2, sum_by_index
+from reformation.core.geometry import norm2, sum_by_index
 
 __all__ = ["SensingState", "Perception", "init_sensing", "sample", "perceive", "oracle",
            "PairSensingState", "PairPerception", "init_pair_sensing", "sample_pairs", "perceive_pairs", "oracle_pairs"]
@@ -65,7 +65,7 @@ def init_sensing(batch: int, n_agents: int, n_obstacles: int) -> SensingState:
 
 def _draws(rng, method: str, counts: np.ndarray, tail: tuple, **kw) -> np.ndarray:
     """``counts[b]`` draws of shape ``tail`` for each episode ``b``, concatenated in episode
-    order: from each episode's own stream under :class:`reformation.episodes.EpisodeStreams`,
+    order: from each episode's own stream under :class:`reformation.studies.episodes.EpisodeStreams`,
     else from ``rng`` in one call (the same numbers as one call per episode in turn)."""
     if hasattr(rng, "ragged"):
         return rng.ragged(method, counts, tail, **kw)
@@ -139,7 +139,7 @@ def oracle(agent_pos: np.ndarray, obstacle_pos: np.ndarray, obstacle_vel: np.nda
 # range at the last sample, keyed by ``(episode * N + agent) * M + obstacle`` and sorted.
 # A pair out of range has count 0 in the dense state, which is what leaving it out means, so
 # both paths give the same perception (tests/test_sensing_pairs.py); the pairs come from the
-# KD-tree search of :mod:`reformation.spatial`.
+# KD-tree search of :mod:`reformation.core.spatial`.
 
 
 @dataclass(frozen=True)
@@ -231,8 +231,8 @@ def sample_pairs(state: PairSensingState, agent_pos: np.ndarray, obstacle_pos: n
                  detection_radius: float, noise_std: float, rng, missed_probability: float = 0.0,
                  search: str = "tree") -> PairSensingState:
     """:func:`sample` on the pairs in range (found by ``search``, see
-    :func:`reformation.spatial.pairs_within`)."""
-    from reformation.spatial import pairs_within
+    :func:`reformation.core.spatial.pairs_within`)."""
+    from reformation.core.spatial import pairs_within
 
     B, N, M = state.shape
     pairs = pairs_within(agent_pos, obstacle_pos, detection_radius, mode=search)
@@ -273,7 +273,7 @@ def perceive_pairs(state: PairSensingState, t: float) -> PairPerception:
 def oracle_pairs(agent_pos: np.ndarray, obstacle_pos: np.ndarray, obstacle_vel: np.ndarray, *,
                  detection_radius: float, search: str = "tree") -> PairPerception:
     """:func:`oracle` on the pairs within the detection radius."""
-    from reformation.spatial import pairs_within
+    from reformation.core.spatial import pairs_within
 
     pairs = pairs_within(agent_pos, obstacle_pos, detection_radius, mode=search)
     shape = (agent_pos.shape[0], agent_pos.shape[1], obstacle_pos.shape[1])

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reformation.geometry import norm2, sum_by_index
+from reformation.core.geometry import norm2, sum_by_index
 
 DENSE_MAX_AGENTS = 32   # formation_velocity uses dense (B, N, N) weights up to this N
 
@@ -153,7 +153,7 @@ def dense_consensus_velocity(xi_self: np.ndarray, xi_others: np.ndarray, admitte
 def admitted_consensus_velocity(xi_self: np.ndarray, xi_others: np.ndarray, admitted, *, gain: float) -> np.ndarray:
     """:func:`dense_consensus_velocity` over admitted pairs: ``admitted`` has ``episode``,
     ``i`` (receiver) and ``j`` (sender, an index into ``xi_others``) arrays, e.g. a
-    :class:`reformation.spatial.Pairs`. Cost linear in the number of pairs."""
+    :class:`reformation.core.spatial.Pairs`. Cost linear in the number of pairs."""
     B, n, _ = xi_self.shape
     term = xi_others[admitted.episode, admitted.j] - xi_self[admitted.episode, admitted.i]
     flat = admitted.episode * n + admitted.i

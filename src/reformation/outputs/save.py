@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from reformation.scenario import dumps
+from reformation.config.scenario import dumps
 
 __all__ = ["atomic_write_bytes", "save_run"]
 

@@ -34,10 +34,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from reformation.geometry import norm2
+from reformation.core.geometry import norm2
 
-from reformation.spatial import NearestList, SelfPairList, use_tree
-from reformation.topology.links import links_down
+from reformation.core.spatial import NearestList, SelfPairList, use_tree
+from reformation.core.links import links_down
 
 __all__ = ["MetricsAccumulator"]
 
@@ -88,7 +88,7 @@ class MetricsAccumulator:
         self.extra_keys = np.zeros(0, np.int64)   # (episode, receiver, sender) ever admitted outside A
         self.n_senders = N + n_intruders
         self.n_agents = N
-        # large swarms: distances through KD-trees (reformation.spatial), same values as dense
+        # large swarms: distances through KD-trees (reformation.core.spatial), same values as dense
         M = len(self.obstacle_radius)
         self.tree_obstacles = use_tree(search, N, M)
         self.tree_agents = use_tree(search, N, N)
@@ -195,7 +195,7 @@ class MetricsAccumulator:
     def _obstacles_tree(self, positions, obstacles):
         """Clearance, contacts and protection time from each agent's nearest obstacle and the
         pairs within the largest collision radius, through a neighbour list (exact: the same
-        distances as the dense path, see :class:`reformation.spatial.NearestList`)."""
+        distances as the dense path, see :class:`reformation.core.spatial.NearestList`)."""
         B, N, M = positions.shape[0], positions.shape[1], obstacles.shape[1]
         near, close = self.nearest_list.update(positions, obstacles, float(self.obstacle_radius.max()))
         self.min_clearance_agent = np.minimum(self.min_clearance_agent, near)

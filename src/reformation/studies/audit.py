@@ -30,8 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from reformation.avoidance import make_law
-from reformation.sensing import Perception
-from reformation.validation import InputError
+from reformation.core.sensing import Perception
+from reformation.config.validation import InputError
 
 __all__ = [
     "AuditResult",
@@ -245,7 +245,7 @@ def law_push(law, P: np.ndarray, V: np.ndarray) -> np.ndarray:
 
     Uses ``law.pairwise(P, V, known)`` where the law has it; otherwise calls the law with
     ``B = K`` episodes of one agent (at the origin, nominal velocity ``V``) and one obstacle
-    (at ``P``, at rest) through a :class:`reformation.sensing.Perception`.
+    (at ``P``, at rest) through a :class:`reformation.core.sensing.Perception`.
 
     Parameters
     ----------
@@ -598,7 +598,7 @@ def closed_loop_audit(
     """Closed-loop audit: one agent with a constant preferred velocity meets one moving obstacle.
 
     Where :func:`approach_audit` asks whether one push increases ``d_m``, this runs the
-    whole encounter through :func:`reformation.simulate.simulate` and asks whether the
+    whole encounter through :func:`reformation.sim.simulate` and asks whether the
     agent ends up closer than ``collision_radius`` to the obstacle.
 
     Each encounter: the agent is a lone leader whose nominal velocity is its reference
@@ -657,8 +657,8 @@ def closed_loop_audit(
     >>> rows[0]["collided"] == rows[0]["nominal_collided"]
     True
     """
-    from reformation.scenario import parse_scenario
-    from reformation.simulate import simulate
+    from reformation.config.scenario import parse_scenario
+    from reformation.sim import simulate
 
     for name, value in (("encounters", encounters), ("chunk", chunk)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:

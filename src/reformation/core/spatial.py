@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from reformation.geometry import norm2
+from reformation.core.geometry import norm2
 
 __all__ = ["Pairs", "pairs_within", "pairs_within_dense", "self_pairs_within", "self_pairs_within_dense",
            "nearest_distance", "nearest_distance_dense", "use_tree"]

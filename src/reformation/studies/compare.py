@@ -1,6 +1,6 @@
 """Compare avoidance laws on a suite of scenarios: one table row per (scenario, law).
 
-Every law runs on every scenario of the suite (:mod:`reformation.suites`). The law is
+Every law runs on every scenario of the suite (:mod:`reformation.studies.suites`). The law is
 switched as ``reformation run --law`` does: :func:`reformation.avoidance.switch_law` keeps
 the scenario's parameters only for a law of the same family (``paper`` and ``corrected``),
 where a shared name means the same thing; any other law starts from its own defaults. The
@@ -42,12 +42,12 @@ from pathlib import Path
 import numpy as np
 
 from reformation.avoidance import law_names, switch_law
-from reformation.scenario import Scenario, parse_scenario, scenario_to_dict, with_overrides
-from reformation.validation import InputError, suggest
+from reformation.config.scenario import Scenario, parse_scenario, scenario_to_dict, with_overrides
+from reformation.config.validation import InputError, suggest
 
 __all__ = [
     "METRICS", "default_laws", "check_laws", "law_scenario", "run_metrics", "compare_runs", "aggregate",
-    "compare", "markdown_table", "write_table", "comparison_figures", "add_compare_parser",
+    "compare", "markdown_table", "write_table", "comparison_figures",
 ]
 
 #: The per-run metrics of a comparison, in table order: (key, header, unit).
@@ -74,7 +74,7 @@ def default_laws() -> list[str]:
 
 
 def _split_spec(spec) -> tuple[str, dict]:
-    from reformation.audit import parse_law_spec
+    from reformation.studies.audit import parse_law_spec
 
     return parse_law_spec(spec)
 
@@ -126,7 +126,7 @@ def law_scenario(scenario: Scenario, law: str, *, own_defaults: bool = False) ->
 
 def run_metrics(scenario: Scenario) -> dict:
     """Simulate ``scenario`` (no trajectory kept) and reduce its metrics to :data:`METRICS`."""
-    from reformation.simulate import simulate
+    from reformation.sim import simulate
 
     m = simulate(scenario, record=False).metrics
     return {
@@ -154,7 +154,7 @@ def _job(item):
 
 def _resolve_suite(suite, seeds, seed, overrides):
     if isinstance(suite, str):
-        from reformation.suites import make_suite
+        from reformation.studies.suites import make_suite
 
         items = make_suite(suite, seeds=seeds, seed=seed)
     else:
@@ -174,8 +174,8 @@ def compare_runs(suite, laws: Sequence[str], *, seeds: int = 3, seed: int = 0, o
     Parameters
     ----------
     suite : str or list of (str, int, Scenario)
-        A name of :func:`reformation.suites.suite_names`, or the output of
-        :func:`reformation.suites.make_suite` (``seeds`` and ``seed`` are then ignored).
+        A name of :func:`reformation.studies.suites.suite_names`, or the output of
+        :func:`reformation.studies.suites.make_suite` (``seeds`` and ``seed`` are then ignored).
     laws : sequence of str
         ``NAME`` or ``NAME:key=value,...``; checked before anything runs.
     seeds, seed : int, optional
@@ -335,7 +335,7 @@ def write_table(rows: Sequence[dict], out_dir) -> tuple[Path, Path]:
     (Path, Path)
         The Markdown and the CSV file.
     """
-    from reformation.results import atomic_write_bytes
+    from reformation.outputs.save import atomic_write_bytes
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -365,7 +365,7 @@ def comparison_figures(rows: Sequence[dict], out_dir) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from reformation.results import atomic_write_bytes
+    from reformation.outputs.save import atomic_write_bytes
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -404,63 +404,3 @@ def comparison_figures(rows: Sequence[dict], out_dir) -> list[Path]:
         atomic_write_bytes(path, buf.getvalue())
         written.append(path)
     return written
-
-
-# --- command line ----------------------------------------------------------------------
-
-
-def _cmd_compare(args) -> int:
-    import sys
-
-    from reformation.suites import make_suite
-
-    laws = check_laws([x.strip() for x in args.laws.split(",") if x.strip()]) if args.laws else default_laws()
-    overrides = {}
-    if args.set:
-        from reformation.cli import _parse_set
-
-        overrides = _parse_set(args.set)
-    suite = make_suite(args.suite, seeds=args.seeds, seed=args.seed)      # unknown suite: one line, exit 2
-    rows = compare(suite, laws, overrides=overrides, own_defaults=args.own_defaults, jobs=args.jobs,
-                   progress=sys.stderr.isatty())
-    print(f"# compare {args.suite}: {len(laws)} laws, {args.seeds} seeds (base seed {args.seed})\n")
-    print(markdown_table(rows), end="")
-    if args.out:
-        write_table(rows, args.out)
-        if not args.no_figures:
-            comparison_figures(rows, args.out)
-        print(f"\n-> {args.out}/")
-    return 0
-
-
-def add_compare_parser(subparsers):
-    """Register ``reformation compare SUITE [--laws ...] [--seeds N] [--seed S] [--out DIR]``.
-
-    Parameters
-    ----------
-    subparsers : argparse._SubParsersAction
-        From ``ArgumentParser.add_subparsers``.
-
-    Returns
-    -------
-    argparse.ArgumentParser
-        The ``compare`` parser (its handler set as ``func``).
-    """
-    from reformation.suites import suite_names
-
-    c = subparsers.add_parser("compare", help="run several avoidance laws on a suite of scenarios; table of mean ± std")
-    c.add_argument("suite", help=f"suite of scenarios: {', '.join(suite_names())}")
-    c.add_argument("--laws", default=None,
-                   help="comma-separated laws, NAME or NAME:param=value (default: paper,corrected and whichever "
-                        "of apf,orca,cbf,none are registered)")
-    c.add_argument("--seeds", type=int, default=3, help="replicates per scenario (default: %(default)s)")
-    c.add_argument("--seed", type=int, default=0, help="base seed of the suite (default: %(default)s)")
-    c.add_argument("--out", help="write comparison.md, comparison.csv and bar charts to this folder")
-    c.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override a field of every scenario, e.g. simulation.duration=60 (TOML value)")
-    c.add_argument("--own-defaults", action="store_true",
-                   help="give each law its own defaults, not the parameters it shares by name with the scenario's law")
-    c.add_argument("--jobs", type=int, default=1, help="worker processes (default: %(default)s)")
-    c.add_argument("--no-figures", action="store_true", help="with --out: skip the bar charts")
-    c.set_defaults(func=_cmd_compare)
-    return c

@@ -12,8 +12,8 @@ import dataclasses
 
 import numpy as np
 
-from reformation.scenario import Scenario
-from reformation.simulate import simulate
+from reformation.config.scenario import Scenario
+from reformation.sim import simulate
 
 __all__ = ["intruder_effect"]
 

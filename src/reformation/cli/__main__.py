@@ -1,0 +1,5 @@
+import sys
+
+from reformation.cli.main import main
+
+sys.exit(main())

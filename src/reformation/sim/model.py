@@ -1,0 +1,113 @@
+"""The model: arrays and parameters derived once from a scenario, and the state at t = 0."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from reformation.config.scenario import Scenario, validate
+from reformation.core import sensing as sensing_mod
+from reformation.core.communication import CommState, init_comm
+from reformation.core.formation import ConsensusOperator, consensus_operator
+from reformation.core.links import LinkState, init_links, link_pairs
+from reformation.core.spatial import use_tree
+from reformation.core.tracks import Tracks, make_tracks
+
+__all__ = ["Model", "SimState", "build_model", "initial_state"]
+
+
+@dataclass(frozen=True)
+class Model:
+    """Arrays and parameters derived once from a validated scenario."""
+
+    scenario: Scenario
+    arcs: np.ndarray              # (E, 2)
+    offsets: np.ndarray           # (N, 2)
+    leader: int
+    obstacles: Tracks             # M tracks
+    leader_track: Tracks          # 1 track, batch 1: the reference is the same in every episode
+    law: object
+    dt: float
+    sample_every: int
+    dwell_steps: int
+    link_pairs: np.ndarray        # (L, 2)
+    link_of_arc: np.ndarray       # (E,)
+    intruders: Tracks             # I tracks
+    forged_offset: np.ndarray     # (I, 2)
+    arc_keys: np.ndarray          # (E,) sorted i * N + j of the arcs of A (the whitelist)
+    stop_moving_time: np.ndarray  # (N,) inf where the agent never fails
+    stop_transmitting_time: np.ndarray  # (N,)
+    ideal_links: bool             # no loss, no delay, nobody stops transmitting
+    pair_sensing: bool            # sensing state keyed by (agent, obstacle) pair, pairs from a KD-tree
+    consensus: ConsensusOperator  # A for eq. (2): every arc up as one product
+
+
+@dataclass(frozen=True)
+class SimState:
+    k: int
+    positions: np.ndarray         # (B, N, 2)
+    links: LinkState
+    sensing: sensing_mod.SensingState
+    comm: CommState
+
+
+def _leader_track(s: Scenario, batch: int) -> Tracks:
+    start = s.agents.positions[s.agents.leader_index]
+    ld = s.leader
+    if ld.motion == "stationary":
+        spec = {"kind": "static", "origin": start}
+    elif ld.motion == "constant_velocity" and ld.goal is None:
+        spec = {"kind": "linear", "origin": start, "velocity": ld.velocity, "start_time": ld.start_time}
+    elif ld.motion == "constant_velocity":
+        spec = {"kind": "polyline", "waypoints": [start, ld.goal], "speed": float(np.hypot(*ld.velocity)),
+                "start_time": ld.start_time}
+    else:
+        spec = {"kind": "polyline", "waypoints": [start, *ld.waypoints], "speed": ld.speed, "start_time": ld.start_time}
+    return make_tracks([spec], batch)
+
+
+def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | None = None) -> Model:
+    """Arrays of ``scenario`` for ``batch`` episodes; ``obstacle_specs`` (track dicts whose
+    values may carry a leading batch axis) replace the scenario's obstacle tracks."""
+    s = validate(scenario)
+    arcs = s.formation.arc_array()
+    pairs, link_of_arc = link_pairs(arcs)
+    n = s.agents.count
+    fail = {mode: np.full(n, np.inf) for mode in ("stop_moving", "stop_transmitting")}
+    for f in s.failures:
+        fail[f.mode][f.agent - 1] = min(fail[f.mode][f.agent - 1], f.time)
+    return Model(
+        scenario=s, arcs=arcs, offsets=np.asarray(s.agents.offsets, float), leader=s.agents.leader_index,
+        obstacles=make_tracks(obstacle_specs if obstacle_specs is not None else [o.track() for o in s.obstacles], batch),
+        leader_track=_leader_track(s, 1),
+        law=s.avoidance.build(), dt=s.simulation.dt,
+        sample_every=int(round(s.sensing.sampling_period / s.simulation.dt)),
+        dwell_steps=int(np.ceil(s.topology.dwell_time / s.simulation.dt - 1e-9)),
+        link_pairs=pairs, link_of_arc=link_of_arc,
+        intruders=make_tracks([o.track() for o in s.intruders], batch),
+        forged_offset=np.asarray([o.forged_offset for o in s.intruders], float).reshape(-1, 2),
+        arc_keys=np.sort(arcs[:, 0].astype(np.int64) * n + arcs[:, 1]),
+        stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
+        ideal_links=(s.faults.loss_model == "none" and s.faults.delay_steps == 0
+                     and not np.isfinite(fail["stop_transmitting"]).any()),
+        pair_sensing=use_tree(s.simulation.neighbor_search, n, len(s.obstacles)),
+        consensus=consensus_operator(arcs, n),
+    )
+
+
+def initial_state(model: Model, positions: np.ndarray | None = None) -> SimState:
+    """State at ``t = 0``; ``positions`` ``(B, N, 2)`` defaults to the scenario's, batch of one."""
+    if positions is None:
+        positions = np.asarray(model.scenario.agents.positions, float)[None].repeat(model.obstacles.batch, 0)
+    B, N, _ = positions.shape
+    return SimState(
+        k=0, positions=positions,
+        links=init_links(positions, model.arcs, comm_range=model.scenario.topology.comm_range),
+        sensing=(sensing_mod.init_pair_sensing if model.pair_sensing else sensing_mod.init_sensing)(
+            B, N, model.obstacles.count),
+        comm=init_comm(positions - model.offsets[None], model.arcs.shape[0],
+                       delay_steps=model.scenario.faults.delay_steps),
+    )
+
+
