@@ -1,6 +1,6 @@
 """A shared collection of degenerate cases, used by several test modules.
 
-Notation as in NOTES.md: ``P = p_o - p_i`` (obstacle minus agent), ``V = v_i - v_o``.
+Notation as in docs/paper.md: ``P = p_o - p_i`` (obstacle minus agent), ``V = v_i - v_o``.
 Each avoidance case is ``(id, P, V)``; the ids are used as pytest parameter ids.
 """
 

@@ -1,6 +1,6 @@
 """Tests for reformation.studies.audit: Theorem 1 and Lemma 1 of the paper, checked by sampling.
 
-Notation (NOTES.md): P = p_o - p_i, V = v_i - v_o, X = -P, a x b = a_x b_y - a_y b_x,
+Notation (docs/paper.md): P = p_o - p_i, V = v_i - v_o, X = -P, a x b = a_x b_y - a_y b_x,
 d_m = |P x V| / |V|.
 
 Numbers measured by this audit (seed 0, samples 20000, dt 1e-3, R = 1, r = 0.8):
@@ -27,7 +27,7 @@ from reformation.studies import audit
 from reformation.studies.audit import AuditResult, approach_audit, audit_table, first_order_change, lemma1_audit
 from reformation.avoidance import make_law
 from reformation.config.scenario import load_scenario, parse_scenario
-from reformation.sim import simulate
+from reformation.sim import build_model, simulate
 from reformation.topology.resilience import step_bound_spectral
 from reformation.config.validation import InputError
 
@@ -274,7 +274,7 @@ def test_unit_step_exceeds_spectral_bound():
     assert bound == pytest.approx(0.408967, abs=1e-6)          # quoted in docs/paper.md
     assert s.formation.gain * 1.0 > bound
     with pytest.raises(InputError, match="formation.gain \\* simulation.dt must be <"):
-        load_scenario("paper-linear", {"simulation.dt": 1.0, "sensing.sampling_period": 1.0})
+        build_model(load_scenario("paper-linear", {"simulation.dt": 1.0, "sensing.sampling_period": 1.0}))
     A = s.formation.matrix.astype(float)
     Lg = (np.diag(A.sum(1)) - A)[:4, :4]
     x = np.ones(4)
@@ -318,7 +318,7 @@ def test_closed_loop_sign_convention():
     # pulls the agent onto the line through the obstacle and holds it there (it chatters
     # across y = 0.1 every step) until it runs over the obstacle's centre.
     assert clearance["none"] == pytest.approx(0.1, abs=1e-9)
-    assert clearance["textbook"] < clearance["none"]           # NOTES.md: steers INTO it
+    assert clearance["textbook"] < clearance["none"]           # docs/paper.md: steers INTO it
     assert clearance["textbook"] < 0.01
     assert clearance["paper"] == pytest.approx(0.8015, abs=5e-3)
     assert clearance["corrected"] == pytest.approx(0.8015, abs=5e-3)

@@ -1,7 +1,7 @@
 """The sign-based avoidance laws (avoidance/sign_laws.py), against hand-computed pushes.
 
 Defaults of both laws (and of the paper): eta = 0.5, r = 0.8, q = 0.5.
-Notation (NOTES.md): P = p_o - p_i, V = v_i - v_o; s = sgn(V_x P_y - V_y P_x) ("avoiding");
+Notation (docs/paper.md): P = p_o - p_i, V = v_i - v_o; s = sgn(V_x P_y - V_y P_x) ("avoiding");
 paper H = sgn(P_x V_x V_y), J = sgn(P_y V_y V_x); corrected H = sgn(V_y), J = sgn(V_x);
 L = (s H, -s J); u_l = eta L_l / max(|P_l|, q); sgn(0) = +1.
 """
@@ -216,7 +216,7 @@ def test_theorem1_false_for_paper_law_case_B():
 @given(st.floats(0.0, 2 * math.pi), st.floats(0.05, 1.0), st.floats(0.05, 1.0),
        st.floats(1e-3, 0.79), st.booleans())
 def test_corrected_law_increases_miss_distance(heading, speed, ahead, miss, left):
-    # NOTES.md: dropping sgn(P_l V_l) gives a push that increases d_m in every gated configuration.
+    # docs/paper.md: dropping sgn(P_l V_l) gives a push that increases d_m in every gated configuration.
     # Approaching configurations built directly (no filtering): the obstacle lies `ahead` along
     # V and `miss` to one side, so P.V > 0 and d_m = miss in (0, r). (At closest approach,
     # P.V = 0, or exactly head-on, the first-order rate is 0, so both are left out.)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from reformation.avoidance import law_class, law_names, make_law
+from reformation.avoidance.base import AvoidanceLaw
 from reformation.avoidance.checker import LawCheckError, check_all_registered, check_law
 from reformation.avoidance.sign_laws import CorrectedLaw, PaperLaw
 
@@ -46,7 +47,7 @@ def test_law_check_error_is_assertion_error():
 # --- broken laws -----------------------------------------------------------------------------
 
 
-class _Base:
+class _Base(AvoidanceLaw):
     name = "broken"
     rotation_equivariant = False
 
@@ -160,7 +161,25 @@ class FalseRotationClaim(_Base):
         return np.where(perception.known.any(axis=2)[..., None], np.array([0.1, 0.0]), 0.0)
 
 
+class BadInfeasibleMask(_Base):
+    """Reports infeasibility per obstacle instead of per agent."""
+
+    def push(self, agent_pos, nominal_vel, perception, context=None):
+        return self(agent_pos, nominal_vel, perception), perception.known
+
+
+class NotALaw:
+    """A bare callable: the simulator calls ``push``, which it does not have."""
+
+    name = "broken"
+
+    def __call__(self, agent_pos, nominal_vel, perception):
+        return np.zeros_like(agent_pos)
+
+
 BROKEN = [
+    (BadInfeasibleMask, "must report infeasible agents as None or a bool array of shape"),
+    (NotALaw, "must be an instance of reformation.avoidance.base.AvoidanceLaw"),
     (NaNLaw, "non-finite push"),
     (AlwaysNaN, "non-finite push"),
     (WrongShape, "must return shape"),

@@ -13,7 +13,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 
 from reformation.avoidance import law_names
 from reformation.config.scenario import load_scenario, parse_scenario, scenario_to_dict
-from reformation.sim import simulate
+from reformation.sim import build_model, simulate
 from reformation.core.links import dense_adjacency
 from reformation.config.validation import InputError
 
@@ -46,6 +46,7 @@ def test_mutated_scenario_is_refused_cleanly_or_runs(field, value):
     section, key = field
     try:
         s = parse_scenario(_mutate(section, key, value))
+        build_model(s)                        # the graph checks run once, when the model is built
     except InputError as exc:
         msg = str(exc)
         assert "\n" not in msg
@@ -156,8 +157,8 @@ def test_bad_files_exit_2_with_one_line(tmp_path, text, needle):
 
 
 def test_interrupted_write_leaves_nothing_half_written(tmp_path, monkeypatch):
-    import os
-    from reformation.outputs import save as results
+    from reformation.core import files
+    from reformation.outputs.save import save_run
 
     r = simulate(load_scenario("paper-linear", {"simulation.duration": 1.0}))
     calls = []
@@ -166,7 +167,7 @@ def test_interrupted_write_leaves_nothing_half_written(tmp_path, monkeypatch):
         calls.append(dst)
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(results.os, "replace", boom)
+    monkeypatch.setattr(files.os, "replace", boom)
     with pytest.raises(KeyboardInterrupt):
-        results.save_run(r, tmp_path)
+        save_run(r, tmp_path)
     assert calls and list(tmp_path.iterdir()) == []

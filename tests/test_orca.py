@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from reformation.avoidance import make_law
-from reformation.avoidance.checker import LawCheckError, check_law
+from reformation.avoidance.checker import check_law
 from reformation.avoidance.orca import ORCALaw, linear_program2, neighbors, orca_lines, solve_orca_lp
 from reformation.core.sensing import Perception
 
@@ -228,7 +228,16 @@ def test_neighbors_against_sorting(rng, N, k, dist):
 def test_registered_with_defaults():
     law = make_law("orca")
     assert law == ORCALaw()
-    assert (law.time_step, law.max_neighbors, law.activation) == (0.05, 10, "always")
+    assert (law.time_step, law.radius, law.max_neighbors, law.activation) == (None, None, 10, "always")
+
+
+def test_time_step_and_radius_come_from_the_context_unless_given():
+    from reformation.avoidance.base import LawContext
+
+    ctx = LawContext(dt=0.02, agent_radius=0.15, detection_radius=1.0)
+    assert ORCALaw().resolved(ctx) == (0.15, 0.02)
+    assert ORCALaw().resolved(None) == (0.2, 0.05)                 # called on its own
+    assert ORCALaw(radius=0.3, time_step=0.1).resolved(ctx) == (0.3, 0.1)
 
 
 def test_reciprocal_among_agents_without_any_obstacle():

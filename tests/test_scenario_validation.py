@@ -13,6 +13,7 @@ from reformation.config.scenario import (
     with_overrides,
 )
 from reformation.config.validation import InputError
+from reformation.sim import build_model
 
 BUILTINS = ["paper-broken", "paper-circular", "paper-linear"]
 
@@ -37,7 +38,7 @@ def test_load_builtin(name):
     law = s.avoidance.build()
     assert (law.gain, law.protection_radius, law.min_axis_distance) == (0.5, 0.8, 0.5)
     assert s.formation.matrix.shape == (5, 5)
-    assert s.agents.positions[0] == (1.0, -2.0)
+    assert s.agents.positions[0].tolist() == [1.0, -2.0]
 
 
 def _one_line_error(fn, *args, must_contain=()):
@@ -95,10 +96,6 @@ BAD = [
     ("hysteresis >= R_c", {"topology.hysteresis": 3.0}, "topology.hysteresis"),
     ("obstacle velocity NaN", {"obstacles.0.velocity": [math.nan, 0.0]}, "obstacles[0].velocity"),
     ("goal off the ray", {"leader.goal": [6.0, -6.0]}, "leader.goal"),
-    # Stability: for paper-linear the grounded Laplacian of A (agents 1-4) has the Rayleigh
-    # quotient x'Lx/x'x = (4 + 3 + 2 * 1) / 2 = 4.5 at x = (1, 0, 0, -1), so lambda_max >= 4.5 and
-    # the exact bound 2/lambda_max <= 0.444 < 9 * 0.05 = 0.45.
-    ("unstable gain*dt", {"formation.gain": 9.0}, "formation.gain"),
     ("unstable tracking gain", {"leader.tracking_gain": 40.0}, "leader.tracking_gain"),  # 40 * 0.05 = 2 >= 2
     ("section not a table", {"simulation": 5}, "simulation"),
     ("avoidance not a table", {"avoidance": "paper"}, "avoidance"),
@@ -113,6 +110,23 @@ BAD = [
 @pytest.mark.parametrize(("case", "override", "field"), BAD, ids=[b[0] for b in BAD])
 def test_bad_value_one_line_naming_field(case, override, field):
     _one_line_error(load_scenario, "paper-linear", override, must_contain=(field,))
+
+
+# The graph checks need graph algorithms: build_model runs them (reformation.topology.checks),
+# load_scenario does not.
+GRAPH_BAD = [
+    # Stability: for paper-linear the grounded Laplacian of A (agents 1-4) has the Rayleigh
+    # quotient x'Lx/x'x = (4 + 3 + 2 * 1) / 2 = 4.5 at x = (1, 0, 0, -1), so lambda_max >= 4.5 and
+    # the exact bound 2/lambda_max <= 0.444 < 9 * 0.05 = 0.45.
+    ("unstable gain*dt", {"formation.gain": 9.0}, "formation.gain"),
+    ("leader reaches nobody", {"formation.adjacency": [[0] * 5] * 5}, "formation.adjacency"),
+]
+
+
+@pytest.mark.parametrize(("case", "override", "field"), GRAPH_BAD, ids=[b[0] for b in GRAPH_BAD])
+def test_bad_graph_one_line_naming_field_when_the_model_is_built(case, override, field):
+    s = load_scenario("paper-linear", override)            # the fields are fine
+    _one_line_error(build_model, s, must_contain=(field,))
 
 
 def test_unknown_law_suggests_nearest():
@@ -132,6 +146,7 @@ def test_unknown_law_message_names_field():
 ])
 def test_allow_unstable_and_stable_steps_accepted(override):
     s = load_scenario("paper-linear", override)
+    build_model(s)                                           # the graph checks pass too
     assert s.formation.gain == override.get("formation.gain", 1.0)
     assert s.leader.tracking_gain == override.get("leader.tracking_gain", 1.0)
     assert s.simulation.allow_unstable is override.get("simulation.allow_unstable", False)
@@ -145,7 +160,7 @@ def test_sampling_period_multiple_of_dt_accepted_despite_rounding(period, ratio)
 
 
 def test_unstable_message_mentions_override():
-    _one_line_error(load_scenario, "paper-linear", {"formation.gain": 9.0},
+    _one_line_error(build_model, load_scenario("paper-linear", {"formation.gain": 9.0}),
                     must_contain=("formation.gain", "simulation.dt", "allow_unstable"))
 
 

@@ -105,8 +105,9 @@ def test_collision_counted_once_per_contact():
 
 def test_unstable_step_refused_unless_allowed():
     from reformation.config.validation import InputError
+    unstable = two_agent(simulation={"dt": 2.5}, sensing={"sampling_period": 2.5}, leader={"tracking_gain": 0.0})
     with pytest.raises(InputError, match="formation.gain \\* simulation.dt must be < 2"):
-        two_agent(simulation={"dt": 2.5}, sensing={"sampling_period": 2.5}, leader={"tracking_gain": 0.0})
+        simulate(unstable)                  # the graph checks run when the model is built
     s = two_agent(simulation={"dt": 2.5, "allow_unstable": True, "duration": 25.0}, sensing={"sampling_period": 2.5},
                   leader={"tracking_gain": 0.0})
     err = simulate(s).trajectory["error"][:, 0, 1]

@@ -55,9 +55,10 @@ def test_bad_arcs_get_one_line_errors(bad, message):
 def test_arcs_that_leave_agents_unreached_are_rejected_with_the_field_given():
     """Found by review: the check used a matrix sized by the largest agent in the arcs."""
     s = lattice_swarm(9, 0)
+    cut = with_overrides(s, {"agents.leader": 1, "formation.arcs": [[2, 1], [3, 2]]})   # the fields are fine
     with pytest.raises(InputError, match=r"^formation.arcs must let the leader \(agent 1\) reach every agent along "
                                          r"arcs of A; got no path to agents \[4, 5, 6, 7, 8, 9\]$"):
-        with_overrides(s, {"agents.leader": 1, "formation.arcs": [[2, 1], [3, 2]]})
+        build_model(cut)
     assert s.adjacency_matrix().shape == (9, 9)
     with pytest.raises(ValueError, match="use Scenario.adjacency_matrix"):
         s.formation.matrix
@@ -93,11 +94,11 @@ def test_large_swarm_checks_are_sparse():
     s = lattice_swarm(1100, 0)                        # above DENSE_CHECK_MAX_AGENTS
     cut = [a for a in s.formation.arcs if a[0] != 1100]   # nobody sends to agent 1100
     with pytest.raises(InputError, match=r"no path to 1 agents, first \[1100\]"):
-        with_overrides(s, {"formation.arcs": cut})
+        build_model(with_overrides(s, {"formation.arcs": cut}))
     # in-degree 6 (interior lattice agents): Gershgorin needs gain * dt < 1/6
     with pytest.raises(InputError, match=r"Gershgorin bound 1 / max in-degree"):
-        with_overrides(s, {"formation.gain": 4.0})
-    with_overrides(s, {"formation.gain": 3.3})        # 3.3 * 0.05 = 0.165 < 1/6
+        build_model(with_overrides(s, {"formation.gain": 4.0}))
+    build_model(with_overrides(s, {"formation.gain": 3.3}))        # 3.3 * 0.05 = 0.165 < 1/6
 
 
 @pytest.mark.parametrize("law", ["paper", "corrected", "apf", "cbf", "orca"])

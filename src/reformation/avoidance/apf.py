@@ -18,7 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reformation.avoidance import register
+from reformation.config.registry import register
+from reformation.avoidance.base import AvoidanceLaw
 from reformation.config.validation import number
 
 __all__ = ["PotentialFieldLaw", "repulsive_push", "MIN_DISTANCE", "cap_norm"]
@@ -83,7 +84,7 @@ def repulsive_push(
 
 @register("apf")
 @dataclass(frozen=True)
-class PotentialFieldLaw:
+class PotentialFieldLaw(AvoidanceLaw):
     r"""Khatib's repulsive artificial potential field against the perceived obstacles.
 
     For agent ``i`` and each known obstacle ``o`` with ``X = p_i - p_o``, ``rho = |X|``,
@@ -147,6 +148,7 @@ class PotentialFieldLaw:
 
     reference = "Khatib 1986 (repulsive potential); velocity term: our extension"
     rotation_equivariant = True
+    pair_capable = True
 
     def __call__(self, agent_pos, nominal_vel, perception):
         X = agent_pos[:, :, None] - perception.position

@@ -27,7 +27,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from reformation.avoidance import register
+from reformation.config.registry import register
+from reformation.avoidance.base import AvoidanceLaw, dense_perception
 from reformation.config.validation import number
 
 __all__ = ["BarrierLaw", "cbf_filter", "barrier_constraints", "closest_feasible_qp", "SLACK_WEIGHT", "TOLERANCE"]
@@ -257,7 +258,7 @@ def cbf_filter(agent_pos, nominal_vel, perception, *, safety_distance, gamma, ma
 
 @register("cbf")
 @dataclass(frozen=True)
-class BarrierLaw:
+class BarrierLaw(AvoidanceLaw):
     r"""Single-integrator barrier-certificate safety filter (Robotarium's ``si_barrier_cert``
     against moving obstacles).
 
@@ -316,9 +317,9 @@ class BarrierLaw:
         return cbf_filter(agent_pos, nominal_vel, perception, safety_distance=self.safety_distance,
                           gamma=self.gamma, max_speed=self.max_speed)
 
-    def push_with_status(self, agent_pos, nominal_vel, perception):
+    def push(self, agent_pos, nominal_vel, perception, context=None):
         """``(u_obs, infeasible)``: the filter's push and the agents it could not certify."""
-        return self.filter(agent_pos, nominal_vel, perception)
+        return self.filter(agent_pos, nominal_vel, dense_perception(perception))
 
     def __call__(self, agent_pos, nominal_vel, perception):
         return self.filter(agent_pos, nominal_vel, perception)[0]

@@ -1,10 +1,12 @@
 """A checker for avoidance laws, in the spirit of Gymnasium's ``env_checker``.
 
 Every law registered with :func:`reformation.avoidance.register` must pass
-:func:`check_law`. A law is called as ``law(agent_pos, nominal_vel, perception)`` with
+:func:`check_law`. A law is called as the simulator calls it, ``law.push(agent_pos,
+nominal_vel, perception, context)`` (:class:`reformation.avoidance.base.AvoidanceLaw`), with
 ``agent_pos`` and ``nominal_vel`` ``(B, N, 2)`` and ``perception`` a
 :class:`reformation.core.sensing.Perception` whose ``position`` and ``velocity`` are
-``(B, N, M, 2)`` and ``known`` ``(B, N, M)`` bool; it returns the push ``(B, N, 2)``.
+``(B, N, M, 2)`` and ``known`` ``(B, N, M)`` bool; it returns the push ``(B, N, 2)`` and
+``None`` or an ``(B, N)`` bool mask of infeasible agents.
 
 The checks, each raising :class:`LawCheckError` (an ``AssertionError``) that names the
 law and the failed property:
@@ -28,6 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from reformation.avoidance.base import AvoidanceLaw, LawContext
 from reformation.core.sensing import Perception
 
 __all__ = ["LawCheckError", "check_law", "check_all_registered"]
@@ -39,6 +42,7 @@ _RTOL = 1e-9
 _ATOL = 1e-12
 
 _B, _N, _M = 3, 4, 3
+_CONTEXT = LawContext(dt=0.05, agent_radius=0.2, detection_radius=1.0)   # the paper scenarios' values
 
 
 class LawCheckError(AssertionError):
@@ -62,8 +66,11 @@ def _call(law, inputs, what: str) -> np.ndarray:
     agent_pos, nominal_vel, perception = inputs
     B, N = agent_pos.shape[:2]
     before = _copy(inputs)
+    if not isinstance(law, AvoidanceLaw):
+        raise LawCheckError(f"law {_label(law)} must be an instance of reformation.avoidance.base.AvoidanceLaw; "
+                            f"got {type(law).__name__}")
     try:
-        out = law(agent_pos, nominal_vel, perception)
+        out, infeasible = law.push(agent_pos, nominal_vel, perception, _CONTEXT)
     except Exception as exc:  # noqa: BLE001 - report any failure as a check failure
         raise LawCheckError(f"law {_label(law)} raised {type(exc).__name__}: {exc} on {what}") from exc
     for name, old, new in (("agent_pos", before[0], agent_pos), ("nominal_vel", before[1], nominal_vel),
@@ -72,6 +79,10 @@ def _call(law, inputs, what: str) -> np.ndarray:
                            ("perception.known", before[2].known, perception.known)):
         if not np.array_equal(old, new, equal_nan=True):
             raise LawCheckError(f"law {_label(law)} modified its input {name} on {what}")
+    if infeasible is not None and (not isinstance(infeasible, np.ndarray) or infeasible.shape != (B, N)
+                                   or infeasible.dtype != bool):
+        raise LawCheckError(f"law {_label(law)} must report infeasible agents as None or a bool array of shape "
+                            f"{(B, N)}; got {infeasible!r:.80} on {what}")
     if not isinstance(out, np.ndarray):
         raise LawCheckError(f"law {_label(law)} must return a numpy array; got {type(out).__name__} on {what}")
     if out.shape != (B, N, 2):
@@ -162,7 +173,7 @@ def check_law(law, *, seed: int = 0) -> None:
     # agent constrains another, and nominal speeds within its speed limit.
     a, v, p = rand
     a0, v0 = a, v
-    if getattr(law, "agent_interaction", False):
+    if law.agent_interaction:
         a0 = a + 1e4 * np.arange(a.shape[1])[None, :, None]
         limit = getattr(law, "max_speed", np.inf)          # and within its speed limit
         speed = np.linalg.norm(v, axis=-1, keepdims=True)
@@ -199,7 +210,7 @@ def check_law(law, *, seed: int = 0) -> None:
                                 f"{shift} changes the push by up to {np.max(np.abs(got - base)):g}")
 
     # 7. rotation equivariance by 90 degrees, if claimed
-    if getattr(law, "rotation_equivariant", False):
+    if law.rotation_equivariant:
         turned = (_rot90(a), _rot90(v), _perception(_rot90(p.position), _rot90(p.velocity), p.known))
         got = _call(law, turned, "input rotated by 90 degrees")
         if not _close(got, _rot90(out)):

@@ -35,12 +35,14 @@ velocities apart); :class:`ORCALaw` uses the same kernels with the nominal veloc
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from reformation.avoidance import register
-from reformation.config.validation import number, one_of
+from reformation.config.registry import register
+from reformation.avoidance.base import AvoidanceLaw, LawContext, dense_perception
+from reformation.config.validation import number, one_of, optional
 
 __all__ = ["ORCALaw", "orca_lines", "linear_program2", "linear_program3", "solve_orca_lp", "neighbors",
            "orca_velocity", "orca_step", "KDTREE_MIN_AGENTS"]
@@ -697,7 +699,7 @@ def orca_step(positions, velocities, pref_velocities, *, time_step, **params):
 
 @register("orca")
 @dataclass(frozen=True)
-class ORCALaw:
+class ORCALaw(AvoidanceLaw):
     r"""Optimal Reciprocal Collision Avoidance against the perceived obstacles and the other agents.
 
     For agent ``i`` with preferred velocity ``v_pref = v_i`` (the nominal velocity) and another
@@ -728,8 +730,9 @@ class ORCALaw:
         ``tau > 0`` against other agents, s. Default 2.0.
     obstacle_time_horizon : float
         ``tau > 0`` against obstacles, s. Default 2.0.
-    radius : float
-        Agent radius ``> 0``, m. Default 0.2 (the scenarios' collision radius).
+    radius : float or None
+        Agent radius ``> 0``, m. Default ``None``: in a simulation, ``agents.collision_radius``
+        (:class:`~reformation.avoidance.base.LawContext`); called on its own, 0.2.
     obstacle_radius : float
         Obstacle radius ``>= 0``, m, the same for every obstacle (the law sees only perceived
         centres). Default 0.2.
@@ -740,9 +743,9 @@ class ORCALaw:
     max_neighbors : int
         ``>= 0``: at most this many nearest agents are considered (0: obstacles only).
         Default 10.
-    time_step : float
-        ``> 0``, s, the ``w`` of the overlapping case: should equal ``simulation.dt``.
-        Default 0.05.
+    time_step : float or None
+        ``> 0``, s, the ``w`` of the overlapping case. Default ``None``: in a simulation,
+        ``simulation.dt``; called on its own, 0.05.
     activation : {"always", "obstacle"}
         ``always`` (default): every agent solves ORCA at every step, as RVO2 does. Agents
         avoid each other reciprocally with no obstacle in sight, and the speed disc always
@@ -753,9 +756,11 @@ class ORCALaw:
 
     Notes
     -----
-    The law is stateless: the "current velocity" of RVO2 is the nominal velocity, both for
-    the agent itself and for its neighbours (so reciprocity assumes the neighbours would move
-    at their nominal velocities). :func:`orca_step` is RVO2's stateful step (lines from the
+    The law is stateless. RVO2's "current velocity" is the agents' real velocity where the
+    dynamics has one in its state (``context.velocity``, the double integrator), both for the
+    agent itself and for its neighbours; otherwise (single integrator, unicycle: the velocity
+    is what is commanded) it is the nominal velocity, so reciprocity assumes the neighbours
+    move at their nominal velocities. The LP always optimises toward the nominal velocity. :func:`orca_step` is RVO2's stateful step (lines from the
     current velocities, the LP toward the preferred ones) on the same kernels. Obstacles are
     discs of ``obstacle_radius`` moving at their perceived velocities. All lines, obstacle
     lines included, are soft in the 3-D LP. Neighbours: :func:`neighbors` (``auto``).
@@ -780,31 +785,44 @@ class ORCALaw:
 
     time_horizon: float = field(default=2.0, metadata={"rule": number(gt=0)})
     obstacle_time_horizon: float = field(default=2.0, metadata={"rule": number(gt=0)})
-    radius: float = field(default=0.2, metadata={"rule": number(gt=0)})
+    radius: float | None = field(default=None, metadata={"rule": optional(number(gt=0))})
     obstacle_radius: float = field(default=0.2, metadata={"rule": number(ge=0)})
     max_speed: float = field(default=2.0, metadata={"rule": number(gt=0)})
     neighbor_distance: float = field(default=3.0, metadata={"rule": number(gt=0)})
     max_neighbors: int = field(default=10, metadata={"rule": number(ge=0, integer=True)})
-    time_step: float = field(default=0.05, metadata={"rule": number(gt=0)})
+    time_step: float | None = field(default=None, metadata={"rule": optional(number(gt=0))})
     activation: str = field(default="always", metadata={"rule": one_of("obstacle", "always")})
 
     reference = "van den Berg, Guy, Lin, Manocha, ISRR 2011; RVO2 library"
     rotation_equivariant = True
     agent_interaction = True        # reciprocal among agents: pushes without any obstacle known
 
-    def _blocks(self, agent_pos, nominal_vel, perception, pad):
+    def resolve(self, context: LawContext) -> "ORCALaw":
+        """A copy with ``radius`` and ``time_step`` from ``context`` where they are ``None``."""
+        radius, time_step = self.resolved(context)
+        return dataclasses.replace(self, radius=radius, time_step=time_step)
+
+    def resolved(self, context: LawContext | None) -> tuple[float, float]:
+        """``(radius, time_step)``: as given, else from ``context``, else 0.2 m and 0.05 s."""
+        radius = self.radius if self.radius is not None else (context.agent_radius if context else 0.2)
+        time_step = self.time_step if self.time_step is not None else (context.dt if context else 0.05)
+        return radius, time_step
+
+    def _blocks(self, agent_pos, nominal_vel, perception, pad, context=None):
         """Line-major ``(px, py, dx, dy, valid)`` each ``(K, B*N)``, and ``active (B, N)``."""
+        radius, time_step = self.resolved(context)
+        current = nominal_vel if context is None or context.velocity is None else context.velocity
         known = perception.known
         B, N, M = known.shape
         A = B * N
         active = known.any(axis=2) if self.activation == "obstacle" else np.ones((B, N), bool)
         line_major = lambda a: a.reshape(A, M).T  # noqa: E731  (B, N, M) -> (M, A)
-        vx, vy = nominal_vel[..., 0], nominal_vel[..., 1]
+        vx, vy = current[..., 0], current[..., 1]
         rel = perception.position - agent_pos[:, :, None]
         obs = _lines_xy(line_major(rel[..., 0]), line_major(rel[..., 1]),
                         line_major(vx[..., None] - perception.velocity[..., 0]),
                         line_major(vy[..., None] - perception.velocity[..., 1]), vx.reshape(A), vy.reshape(A),
-                        self.radius + self.obstacle_radius, self.obstacle_time_horizon, self.time_step, 1.0)
+                        radius + self.obstacle_radius, self.obstacle_time_horizon, time_step, 1.0)
         find = neighbors if pad else _neighbor_lists
         idx, present = find(agent_pos, neighbor_distance=self.neighbor_distance, max_neighbors=self.max_neighbors)
         if self.activation == "always":
@@ -812,30 +830,30 @@ class ORCALaw:
         else:
             other_active = np.take_along_axis(active[:, None, :], idx, axis=2) if idx.shape[2] else present
             share = np.where(other_active, 0.5, 1.0)
-        agents = _agent_block(agent_pos, nominal_vel, idx, present, share, 2 * self.radius, self.time_horizon,
-                              self.time_step, pad)
+        agents = _agent_block(agent_pos, current, idx, present, share, 2 * radius, self.time_horizon,
+                              time_step, pad)
         px, py, dx, dy = (np.concatenate([o, a]) for o, a in zip(obs[:4], agents[:4]))
         obs_valid = line_major(known) if obs[4] is None else obs[4] & line_major(known)
         valid = np.concatenate([obs_valid, agents[4]]) & active.reshape(A)
         return px, py, dx, dy, valid, active
 
-    def lines(self, agent_pos, nominal_vel, perception):
+    def lines(self, agent_pos, nominal_vel, perception, context=None):
         """The ORCA lines of every agent: ``(point, direction (B, N, K, 2), valid (B, N, K),
         active (B, N))`` with ``K = M + min(max_neighbors, N - 1)``; obstacles first
         (perception order), then neighbours, nearest first. Where ``valid`` is False the slot
         holds no line (its numbers mean nothing)."""
         B, N, M = perception.known.shape
-        px, py, dx, dy, valid, active = self._blocks(agent_pos, nominal_vel, perception, pad=True)
+        px, py, dx, dy, valid, active = self._blocks(agent_pos, nominal_vel, perception, pad=True, context=context)
         K = valid.shape[0]
         point = np.stack([px.T, py.T], axis=-1).reshape(B, N, K, 2)
         direction = np.stack([dx.T, dy.T], axis=-1).reshape(B, N, K, 2)
         return point, direction, valid.T.reshape(B, N, K), active
 
-    def velocity(self, agent_pos, nominal_vel, perception):
+    def velocity(self, agent_pos, nominal_vel, perception, context=None):
         """New velocities ``(B, N, 2)`` of the active agents (nominal elsewhere) and the mask
         ``(B, N)`` of agents whose half-planes did not meet inside the speed disc (3-D LP)."""
         B, N, _ = agent_pos.shape
-        px, py, dx, dy, valid, active = self._blocks(agent_pos, nominal_vel, perception, pad=False)
+        px, py, dx, dy, valid, active = self._blocks(agent_pos, nominal_vel, perception, pad=False, context=context)
         out = nominal_vel.reshape(-1, 2).copy()
         infeasible = np.zeros(B * N, bool)
         rows = np.flatnonzero(active.reshape(-1))
@@ -849,10 +867,10 @@ class ORCALaw:
             infeasible[rows] = bad
         return out.reshape(B, N, 2), infeasible.reshape(B, N)
 
-    def push_with_status(self, agent_pos, nominal_vel, perception):
+    def push(self, agent_pos, nominal_vel, perception, context=None):
         """``(u_obs, infeasible)``: the push and the agents that fell back to the 3-D LP."""
-        v, infeasible = self.velocity(agent_pos, nominal_vel, perception)
+        v, infeasible = self.velocity(agent_pos, nominal_vel, dense_perception(perception), context)
         return v - nominal_vel, infeasible
 
     def __call__(self, agent_pos, nominal_vel, perception):
-        return self.push_with_status(agent_pos, nominal_vel, perception)[0]
+        return self.push(agent_pos, nominal_vel, perception)[0]

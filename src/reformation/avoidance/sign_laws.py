@@ -1,6 +1,6 @@
 """The paper's sign-based law (eqs. 4-8, Algorithm 1), its corrected variant, and ``none``.
 
-Notation (NOTES.md): ``P = p_o - p_i`` (obstacle minus agent), ``V = v_i - v_o``.
+Notation (docs/paper.md): ``P = p_o - p_i`` (obstacle minus agent), ``V = v_i - v_o``.
 
 * eq. (5) as a cross product: ``d_m = |P x V| / |V|``; ``|V| ~ 0`` is no threat;
 * eq. (7): ``L = (s H, -s J)`` with ``s = sgn(V_x P_y - V_y P_x)``, the sign that avoids
@@ -23,7 +23,8 @@ import numpy as np
 
 from reformation.core.geometry import norm2
 
-from reformation.avoidance import register
+from reformation.config.registry import register
+from reformation.avoidance.base import AvoidanceLaw
 from reformation.config.validation import boolean, number, one_of
 
 __all__ = ["PaperLaw", "CorrectedLaw", "NoAvoidance", "sgn0", "miss_distance", "sign_push"]
@@ -97,7 +98,7 @@ _PARAMS_DOC = """
 
 
 @dataclass(frozen=True)
-class _SignLaw:
+class _SignLaw(AvoidanceLaw):
     gain: float = field(default=0.5, metadata={"rule": number(gt=0)})
     protection_radius: float = field(default=0.8, metadata={"rule": number(gt=0)})
     min_axis_distance: float = field(default=0.5, metadata={"rule": number(gt=0)})
@@ -107,6 +108,7 @@ class _SignLaw:
     axis_factor = True
     rotation_equivariant = False
     family = "sign"                  # paper and corrected share their parameters
+    pair_capable = True
 
     def pairwise(self, P, V, known):
         return sign_push(
@@ -143,7 +145,7 @@ class _SignLaw:
 @register("paper")
 @dataclass(frozen=True)
 class PaperLaw(_SignLaw):
-    __doc__ = "The paper's law, eqs. (4)-(8) and Algorithm 1, read as NOTES.md says." + _PARAMS_DOC
+    __doc__ = "The paper's law, eqs. (4)-(8) and Algorithm 1, read as docs/paper.md says." + _PARAMS_DOC
     reference = "Wang, Li, Yu, He, Guan, eqs. (4)-(8), Algorithm 1"
     axis_factor = True
 
@@ -153,17 +155,18 @@ class PaperLaw(_SignLaw):
 class CorrectedLaw(_SignLaw):
     __doc__ = ("The paper's law with H = sgn(V_y), J = sgn(V_x): the push always has a positive "
                "component away from the relative-motion line, so d_m increases." + _PARAMS_DOC)
-    reference = "NOTES.md, 'The avoidance law'"
+    reference = "docs/paper.md, 'Eqs. (7)-(8) and Theorem 1'"
     axis_factor = False
 
 
 @register("none")
 @dataclass(frozen=True)
-class NoAvoidance:
+class NoAvoidance(AvoidanceLaw):
     """No avoidance: the formation law alone."""
 
     reference = "baseline"
     rotation_equivariant = True
+    pair_capable = True
 
     def __call__(self, agent_pos, nominal_vel, perception):
         return np.zeros_like(agent_pos)

@@ -44,39 +44,27 @@ def _summary(name: str, m: dict) -> str:
 
 
 def _cmd_run(args) -> int:
+    from reformation.config.scenario import load_scenario
     from reformation.outputs.save import save_run
-    from reformation.config.scenario import DENSE_CHECK_MAX_AGENTS, load_scenario
     from reformation.sim import simulate
-    from reformation.topology.resilience import fixed_root_resilience, step_bound_gershgorin, step_bound_spectral
+    from reformation.topology.checks import check_formation
 
     overrides = parse_assignments(args.set or [])
     scenarios = [load_scenario(src, overrides, law=args.law) for src in args.scenario]   # validate all first
+    for s in scenarios:                  # and their graphs (leader reaches all, step bound), before any run
+        check_formation(s)
     base = Path(args.out) if args.out else Path("results")
     for s in scenarios:
         out = base if (args.out and len(scenarios) == 1) else base / s.name
         result = simulate(s, progress=sys.stderr.isatty(), record=True)
-        extra = {"gain_dt": s.formation.gain * s.simulation.dt}
-        predicted = None
-        if s.agents.count <= DENSE_CHECK_MAX_AGENTS:     # max-flow per agent and a dense eigen-solve
-            predicted = fixed_root_resilience(s.adjacency_matrix(), s.agents.leader_index)
-            A, root = s.adjacency_matrix(), s.agents.leader_index
-            extra.update({"predicted_resilience": predicted,
-                          "outage_exceeded_resilience": result.metrics["max_simultaneous_outage"] > predicted,
-                          "step_bound_gershgorin": _finite(step_bound_gershgorin(A)),
-                          "step_bound_spectral": _finite(step_bound_spectral(A, root))})
-        if s.intruders:
-            from reformation.studies.security import intruder_effect
-
-            extra.update(intruder_effect(s))
-        metrics = save_run(result, out, extra_metrics=extra)
+        metrics = save_run(result, out, extra_metrics=result.analysis)
         if not args.no_figures:
             from reformation.outputs import save_figures
 
-            law = result.model.law
             save_figures(result.trajectory, metrics, out, title=s.name,
-                         protection_radius=getattr(law, "protection_radius", None),
+                         protection_radius=result.model.law.protection_radius,
                          collision_radius=min((o.collision_radius for o in s.obstacles), default=None),
-                         predicted_resilience=predicted)
+                         predicted_resilience=result.analysis["predicted_resilience"])
         print(_summary(s.name, metrics))
         print(f"  -> {out}/")
     return 0
@@ -116,10 +104,6 @@ def _cmd_swarm(args) -> int:
           f"({1e3 * elapsed / steps:.1f} ms per step, set-up and metrics included)")
     print(f"  -> {out}/")
     return 0
-
-
-def _finite(x: float):
-    return None if x == float("inf") else float(x)
 
 
 def _cmd_scenarios(args) -> int:

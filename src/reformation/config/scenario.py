@@ -7,29 +7,59 @@ files (``agents.leader``), as in the paper; the adjacency follows the paper's
 convention, ``a_ij = 1`` when agent j sends to agent i. Every key is checked: an
 unknown key names the nearest valid one, a bad value names the field, the constraint
 and the value. Built-in scenarios ship in ``reformation/config/scenarios``.
+
+What is checked here is fields and how they fit together; no algorithm runs and none is
+imported. The avoidance law and the dynamics model are looked up by name in the
+registries of :mod:`reformation.config.registry` (the law's parameters are validated as
+the file loads, the law class loaded by name on first use); the checks on the formation
+graph (the leader reaches every agent, the gain * dt step bound) are
+:func:`reformation.topology.checks.check_formation`, run by
+:func:`reformation.sim.model.build_model`.
+
+Arrays (``agents.positions``, ``agents.offsets``, ``agents.headings``,
+``formation.adjacency``, ``formation.arcs``) are held as read-only NumPy arrays, checked
+vectorised; the dataclasses holding them compare arrays by value.
+:func:`scenario_to_dict` gives plain lists again (TOML-ready).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import itertools
 import tomllib
 from dataclasses import dataclass, field
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from reformation.avoidance import make_law, switch_law
+from reformation.config.registry import DYNAMICS, law_class, make_law, switch_law
 from reformation.config.validation import (
-    InputError, boolean, build, check, number, one_of, optional, points, suggest, text, vector2,
+    InputError,
+    boolean,
+    build,
+    check,
+    float_array,
+    is_held,
+    number,
+    one_of,
+    optional,
+    point_array,
+    points,
+    readonly,
+    suggest,
+    text,
+    validate_adjacency,
+    vector2,
 )
 
 __all__ = [
     "Scenario", "SimulationConfig", "AgentsConfig", "FormationConfig", "LeaderConfig",
     "SensingConfig", "AvoidanceConfig", "TopologyConfig", "ObstacleConfig", "MetricsConfig",
     "builtin_names", "load_scenario", "parse_scenario", "scenario_to_dict", "dumps",
-    "apply_overrides", "with_overrides", "parse_assignments", "validate",
+    "apply_overrides", "with_overrides", "parse_assignments", "validate", "PRESETS", "DENSE_CHECK_MAX_AGENTS",
 ]
 
 _POS = number(gt=0)
@@ -38,6 +68,54 @@ _NONNEG = number(ge=0)
 
 def _f(default, rule, doc=""):
     return field(default=default, metadata={"rule": rule, "doc": doc})
+
+
+def _fa(empty_shape, dtype, rule, doc=""):
+    """An array field: a read-only ndarray, by default empty of shape ``empty_shape``."""
+    return field(default_factory=lambda: readonly(np.zeros(empty_shape, dtype)),
+                 metadata={"rule": rule, "doc": doc, "array": True})
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.shape == b.shape
+                and bool(np.array_equal(a, b)))
+    return a == b
+
+
+class _ArrayFields:
+    """``==`` and ``hash`` for a frozen dataclass with ndarray fields (declare it with
+    ``eq=False``): arrays compare by shape and values (:func:`numpy.array_equal`) and hash
+    by shape; every other field as usual. An array field given as a list, a tuple or an
+    array of the caller's is validated by its rule and stored as a read-only copy
+    (:meth:`_hold_arrays`); being immutable, ``copy`` and ``deepcopy`` give the object itself."""
+
+    def __eq__(self, other):
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return all(_same(getattr(self, f.name), getattr(other, f.name)) for f in dataclasses.fields(self) if f.compare)
+
+    def __hash__(self):
+        return hash(tuple(v.shape if isinstance(v, np.ndarray) else v
+                          for v in (getattr(self, f.name) for f in dataclasses.fields(self) if f.compare)))
+
+    def __copy__(self):
+        return self                      # immutable (frozen, read-only arrays): a copy is itself
+
+    def __deepcopy__(self, memo):
+        return self
+
+    def __setstate__(self, state):
+        for v in state.values():         # unpickled arrays come back writable
+            if isinstance(v, np.ndarray):
+                readonly(v)
+        self.__dict__.update(state)
+
+    def _hold_arrays(self, section: str) -> None:
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if (f.metadata.get("array") or (v is not None and f.metadata.get("optional_array"))) and not is_held(v):
+                object.__setattr__(self, f.name, f.metadata["rule"](f"{section}.{f.name}", v))
 
 
 @dataclass(frozen=True)
@@ -57,58 +135,117 @@ class SimulationConfig:
 
 
 def _adjacency(field_name, value):
-    from reformation.topology.resilience import validate_adjacency
-
-    if not isinstance(value, (list, tuple, np.ndarray)):
+    if not isinstance(value, (list, tuple, np.ndarray)) or (isinstance(value, np.ndarray) and value.ndim == 0):
         raise InputError(f"{field_name} must be a matrix of 0/1 rows; got {value!r}")
     if len(value) == 0:
-        return ()                  # not given (formation.arcs may be); validate() checks the pair
+        return readonly(np.zeros((0, 0), np.int8))   # not given (formation.arcs may be); validate() checks the pair
     try:
         mat = validate_adjacency(np.asarray(value, dtype=float), field=field_name)
     except InputError:
         raise
     except (TypeError, ValueError):            # ragged rows, strings: NumPy's own errors
         raise InputError(f"{field_name} must be a matrix of 0/1 rows; got {value!r}") from None
-    return tuple(tuple(int(x) for x in row) for row in mat)
+    return readonly(mat)
+
+
+def _has_bool(value) -> bool:
+    """Whether a list of rows holds a bool (NumPy would read ``True`` as 1): one pass in C."""
+    if isinstance(value, np.ndarray):
+        return value.dtype.kind == "b"
+    kinds = set(map(type, itertools.chain.from_iterable(value)))
+    return bool in kinds or np.bool_ in kinds
 
 
 def _arcs(field_name, value):
     pairs_msg = f"{field_name} must be a list of [receiver, sender] pairs; got {{}}"
-    if not isinstance(value, (list, tuple, np.ndarray)):
+    if not isinstance(value, (list, tuple, np.ndarray)) or (isinstance(value, np.ndarray) and value.ndim == 0):
         raise InputError(pairs_msg.format(repr(value)))
     if len(value) == 0:
-        return ()
+        return readonly(np.zeros((0, 2), np.int64))
+    def shown():                                # as the messages show it: an array as its nested list
+        return value.tolist() if isinstance(value, np.ndarray) else value
+
     try:
         raw = np.asarray(value)
-        arr = raw.astype(float)
+        if raw.dtype.kind not in "iu":
+            raw.astype(float)                   # strings that are no numbers: NumPy's own error
     except (TypeError, ValueError):            # ragged rows: NumPy's own errors
-        raise InputError(pairs_msg.format(repr(value))) from None
-    if arr.ndim != 2 or arr.shape[1] != 2 or raw.dtype.kind not in "iuf" or any(
-            isinstance(x, (bool, np.bool_)) for row in value for x in row):
-        raise InputError(pairs_msg.format(repr(value)))
-    bad = (~np.isfinite(arr).all(axis=1) | (arr != np.round(arr)).any(axis=1) | (arr < 1).any(axis=1)
-           | (arr > 2**53).any(axis=1))
+        raise InputError(pairs_msg.format(repr(shown()))) from None
+    if raw.ndim != 2 or raw.shape[1] != 2 or raw.dtype.kind not in "iuf" or _has_bool(value):
+        raise InputError(pairs_msg.format(repr(shown())))
+    if raw.dtype.kind == "f":
+        bad = (~np.isfinite(raw).all(axis=1) | (raw != np.round(raw)).any(axis=1) | (raw < 1).any(axis=1)
+               | (raw > 2**53).any(axis=1))
+    else:
+        bad = (raw < 1).any(axis=1) | (raw > 2**53).any(axis=1)
     if bad.any():
-        row = np.asarray(value, dtype=object)[np.flatnonzero(bad)[0]].tolist()
+        row = np.asarray(shown(), dtype=object)[np.flatnonzero(bad)[0]].tolist()
         raise InputError(f"{field_name} entries must be agent numbers >= 1 (numbered from 1) and at most 2^53; got {row}")
-    arr = arr.astype(np.int64)
+    arr = raw.astype(np.int64)                  # a copy, also of an int64 array
     loops = arr[:, 0] == arr[:, 1]
     if loops.any():
         raise InputError(f"{field_name} must have no self-loop [i, i]; got {arr[loops][0].tolist()}")
     key = arr[:, 0] * (int(arr.max()) + 1) + arr[:, 1]
-    u, c = np.unique(key, return_counts=True)
-    if (c > 1).any():
-        dup = arr[np.flatnonzero(key == u[c > 1][0])[0]].tolist()
-        raise InputError(f"{field_name} must list each arc once; got {dup} more than once")
-    return tuple(map(tuple, arr.tolist()))
+    if len(key) > 1 and not (key[1:] > key[:-1]).all():     # sorted and distinct: nothing to look for
+        sk = np.sort(key)
+        same = sk[1:] == sk[:-1]
+        if same.any():
+            dup = arr[np.flatnonzero(key == sk[1:][same][0])[0]].tolist()
+            raise InputError(f"{field_name} must list each arc once; got {dup} more than once")
+    return readonly(arr)
 
 
-@dataclass(frozen=True)
-class AgentsConfig:
-    positions: tuple = _f((), points(), "initial positions [x, y], m")
-    offsets: tuple = _f((), points(), "formation slots Delta_i relative to the leader, m")
+#: Named sets of [agents] fields; the fields a file gives override its preset's.
+#: gritsbot: Robotarium's GRITSbot (rps/robotarium_abc.py): max linear velocity 0.2 m/s, max
+#: angular velocity 2 (r / d) (0.2 / r) = 3.636 rad/s with wheel radius r = 0.016 m and
+#: diameter d = 0.11 m, and create_si_to_uni_mapping's projection distance 0.05 m (the same
+#: numbers as reformation.dynamics.unicycle.GRITSBOT).
+PRESETS = {
+    "gritsbot": {"max_speed": 0.2, "max_turn_rate": 2 * (0.016 / 0.11) * (0.2 / 0.016), "projection_distance": 0.05},
+}
+
+# [agents] fields that default to a preset's value, else to these.
+_DYNAMICS_DEFAULTS = {"projection_distance": 0.05, "max_speed": None, "max_turn_rate": None,
+                      "max_acceleration": None, "velocity_gain": 5.0}
+
+
+def _dynamics_name(field_name, value):
+    return DYNAMICS.check_name(value, field_name)
+
+
+@dataclass(frozen=True, eq=False)
+class AgentsConfig(_ArrayFields):
+    positions: np.ndarray = _fa((0, 2), float, point_array(), "initial positions [x, y], m")
+    offsets: np.ndarray = _fa((0, 2), float, point_array(), "formation slots Delta_i relative to the leader, m")
     leader: int = _f(1, number(ge=1, integer=True), "leader, numbered from 1")
-    collision_radius: float = _f(0.1, _NONNEG, "agent-agent distance counted as a collision, m")
+    collision_radius: float = _f(0.1, _NONNEG, "agent-agent distance counted as a collision, and ORCA's agent "
+                                                "radius unless avoidance.radius is given, m")
+    dynamics: str = _f("single_integrator", _dynamics_name,
+                       "robot model, a name of reformation.config.registry.DYNAMICS: single_integrator "
+                       "(p' = u), unicycle, double_integrator")
+    headings: np.ndarray | None = field(default=None, metadata={
+        "rule": optional(float_array), "optional_array": True,
+        "doc": "initial heading theta per agent, rad (only the unicycle uses them); absent: 0 rad for every agent"})
+    projection_distance: float = _f(None, _POS, "unicycle: the controlled point is this far ahead of the axle, m "
+                                                "(default 0.05, or the preset's)")
+    max_speed: float | None = _f(None, optional(_POS), "unicycle, double integrator: |v| limit, m/s "
+                                                       "(absent: no limit, or the preset's)")
+    max_turn_rate: float | None = _f(None, optional(_POS), "unicycle: |omega| limit, rad/s (absent: no limit, "
+                                                           "or the preset's)")
+    max_acceleration: float | None = _f(None, optional(_POS), "double integrator: |a| limit, m/s^2 "
+                                                              "(absent: no limit)")
+    velocity_gain: float = _f(None, _POS, "double integrator: k in a = sat(k (u - v), max_acceleration), 1/s "
+                                          "(default 5.0)")
+    preset: str | None = _f(None, optional(one_of(*PRESETS)),
+                            "gritsbot: Robotarium's GRITSbot, max_speed 0.2 m/s, max_turn_rate 3.636 rad/s, "
+                            "projection_distance 0.05 m; the fields given override it")
+
+    def __post_init__(self):
+        self._hold_arrays("agents")
+        preset = PRESETS.get(self.preset, {}) if isinstance(self.preset, str) else {}
+        for name, default in _DYNAMICS_DEFAULTS.items():       # not given: the preset's, else the default
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, preset.get(name, default))
 
     @property
     def count(self) -> int:
@@ -119,44 +256,58 @@ class AgentsConfig:
         return self.leader - 1
 
 
-@dataclass(frozen=True)
-class FormationConfig:
+@dataclass(frozen=True, eq=False)
+class FormationConfig(_ArrayFields):
     gain: float = _f(1.0, _POS, "epsilon of eq. (2), 1/s")
-    adjacency: tuple = _f((), _adjacency, "a_ij = 1: agent j sends to agent i")
-    arcs: tuple = _f((), _arcs, "instead of adjacency, for large swarms: [i, j] = agent j sends to agent i, from 1")
+    adjacency: np.ndarray = _fa((0, 0), np.int8, _adjacency, "a_ij = 1: agent j sends to agent i")
+    arcs: np.ndarray = _fa((0, 2), np.int64, _arcs,
+                           "instead of adjacency, for large swarms: [i, j] = agent j sends to agent i, from 1")
     feedforward: bool = _f(False, boolean, "broadcast the leader's reference velocity to followers")
+
+    def __post_init__(self):
+        self._hold_arrays("formation")
 
     @property
     def matrix(self) -> np.ndarray:
-        """The adjacency as given (``formation.adjacency``). A formation given as ``arcs`` has
-        no size of its own: use :meth:`matrix_for` or :meth:`Scenario.adjacency_matrix`."""
-        if self.arcs and not self.adjacency:
+        """The adjacency as given (``formation.adjacency``), a fresh ``int8`` array. A formation
+        given as ``arcs`` has no size of its own: use :meth:`matrix_for` or
+        :meth:`Scenario.adjacency_matrix`."""
+        if self.arcs.size and not self.adjacency.size:
             raise ValueError("formation is given as arcs; use Scenario.adjacency_matrix() or matrix_for(n)")
-        return np.asarray(self.adjacency, dtype=np.int8)
+        return np.array(self.adjacency, dtype=np.int8)
 
     def matrix_for(self, n: int) -> np.ndarray:
         """The dense ``(n, n)`` adjacency, from ``adjacency`` or ``arcs``."""
-        if self.adjacency:
+        if self.adjacency.size:
             return self.matrix
         m = np.zeros((n, n), np.int8)
-        a = self.arc_array()
+        a = self._sorted_arcs
         m[a[:, 0], a[:, 1]] = 1
         return m
 
     @property
     def field_name(self) -> str:
         """``formation.arcs`` or ``formation.adjacency``: where the graph was given."""
-        return "formation.arcs" if self.arcs and not self.adjacency else "formation.adjacency"
+        return "formation.arcs" if self.arcs.size and not self.adjacency.size else "formation.adjacency"
 
     def arc_array(self) -> np.ndarray:
         """Arcs ``(E, 2)`` of ``(receiver, sender)``, 0-based, sorted row-major (as
-        :func:`reformation.core.formation.arcs_from_adjacency` gives them)."""
-        if self.adjacency:
+        :func:`reformation.core.formation.arcs_from_adjacency` gives them); a fresh array."""
+        return self._sorted_arcs.copy()
+
+    @cached_property
+    def _sorted_arcs(self) -> np.ndarray:
+        """:meth:`arc_array`, computed once (the formation is immutable), read-only."""
+        if self.adjacency.size:
             from reformation.core.formation import arcs_from_adjacency
 
-            return arcs_from_adjacency(self.adjacency)
+            return readonly(arcs_from_adjacency(self.adjacency))
         a = np.asarray(self.arcs, dtype=np.intp).reshape(-1, 2) - 1
-        return a[np.lexsort((a[:, 1], a[:, 0]))]
+        if len(a) > 1:
+            key = a[:, 0] * (int(a.max()) + 1) + a[:, 1]      # distinct (validated): any sort gives one order
+            if not (key[1:] > key[:-1]).all():
+                a = a[np.argsort(key)]
+        return readonly(a)
 
 
 @dataclass(frozen=True)
@@ -180,11 +331,32 @@ class SensingConfig:
 
 @dataclass(frozen=True)
 class AvoidanceConfig:
+    """The avoidance law: its registered name and the law itself, a frozen dataclass of its
+    parameters (built and validated once, by :func:`~reformation.config.registry.make_law`).
+
+    ``instance`` may also be given as ``None`` (the law's defaults) or as a parameter table
+    (a ``dict``); either is built into the law on construction.
+    """
+
     law: str = "paper"
-    params: dict = field(default_factory=dict)
+    instance: object = None
+
+    def __post_init__(self):
+        if self.instance is None or isinstance(self.instance, dict):
+            object.__setattr__(self, "instance", make_law(self.law, self.instance))
 
     def build(self):
-        return make_law(self.law, self.params)
+        """The law (immutable: the same object every time, nothing rebuilt)."""
+        return self.instance
+
+    @property
+    def params(self) -> dict:
+        """Every parameter of the law, resolved, as plain values (tuples as lists): what
+        ``[avoidance]`` of the resolved scenario file holds besides ``law``. A new dict."""
+        inst = self.instance
+        if not dataclasses.is_dataclass(inst):
+            return {}
+        return {f.name: _plain(getattr(inst, f.name)) for f in dataclasses.fields(inst)}
 
 
 @dataclass(frozen=True)
@@ -311,8 +483,6 @@ def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
     if not isinstance(law_name, str):
         raise InputError(f"avoidance.law must be a string; got {law_name!r}")
     law = make_law(law_name, av)                  # unknown name -> suggestion; validates parameters
-    if dataclasses.is_dataclass(law):             # keep every parameter, defaults resolved
-        av = {f.name: _plain(getattr(law, f.name)) for f in dataclasses.fields(law)}
     lists = {}
     for key, cls in _LISTS.items():
         items = raw.get(key, [])
@@ -321,39 +491,70 @@ def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
         lists[key] = tuple(build(cls, o, f"{key}[{k}]") for k, o in enumerate(items))
     name = text("name", raw.get("name", "unnamed"))
     description = text("description", raw.get("description", ""))
-    scenario = Scenario(name=name, description=description, avoidance=AvoidanceConfig(law_name, av),
+    scenario = Scenario(name=name, description=description, avoidance=AvoidanceConfig(law_name, law),
                         **lists, **sections)
-    return validate(scenario)
+    _check_together(scenario)                     # every field rule has just run in build()
+    return _mark_valid(scenario)
 
 
 def validate(s: Scenario) -> Scenario:
-    """Field rules again (for objects built in Python) and every cross-field constraint."""
+    """Field rules again (for objects built in Python) and every cross-field constraint.
+
+    Checks the fields only: no algorithm runs here. The checks on the formation graph (the
+    leader reaches every agent, the gain * dt step bound) need graph algorithms and live in
+    :func:`reformation.topology.checks.check_formation`, which
+    :func:`reformation.sim.model.build_model` runs. A scenario is immutable (frozen
+    dataclasses, read-only arrays), so one that passed is not checked again.
+    """
+    if s.__dict__.get("_valid"):
+        return s
     for name in _SECTIONS:
         check(getattr(s, name), name)
     for key in _LISTS:
         for k, o in enumerate(getattr(s, key)):
             check(o, f"{key}[{k}]")
-    law = s.avoidance.build()
+    av = s.avoidance
+    if not isinstance(av.law, str):
+        raise InputError(f"avoidance.law must be a string; got {av.law!r}")
+    cls = law_class(av.law)
+    if type(av.instance) is not cls:
+        raise InputError(f"avoidance.instance must be a {cls.__name__} (the parameters of law '{av.law}'); "
+                         f"got {type(av.instance).__name__}")
+    check(av.instance, "avoidance")
+    _check_together(s)
+    return _mark_valid(s)
+
+
+def _mark_valid(s: Scenario) -> Scenario:
+    object.__setattr__(s, "_valid", True)         # not a field: no part of ==, hash or replace()
+    return s
+
+
+def _check_together(s: Scenario) -> None:
+    """The cross-field constraints (the field rules have passed)."""
+    law = s.avoidance.instance
     n = s.agents.count
     if n == 0:
         raise InputError("agents.positions must list at least one agent; got []")
     if len(s.agents.offsets) != n:
         raise InputError(f"agents.offsets must have one [x, y] per agent ({n}); got {len(s.agents.offsets)}")
+    if s.agents.headings is not None and len(s.agents.headings) != n:
+        raise InputError(f"agents.headings must have one angle per agent ({n}); got {len(s.agents.headings)}")
     if not 1 <= s.agents.leader <= n:
         raise InputError(f"agents.leader must be between 1 and {n}; got {s.agents.leader}")
-    if s.formation.adjacency and s.formation.arcs:
+    form = s.formation
+    if form.adjacency.size and form.arcs.size:
         raise InputError("formation must give either adjacency or arcs, not both; got both "
                          "(set the other to [] when overriding)")
-    if s.formation.arcs:
-        top = int(np.asarray(s.formation.arcs).max())
+    if form.arcs.size:
+        top = int(form.arcs.max())
         if top > n:
             raise InputError(f"formation.arcs entries must be agent numbers between 1 and {n}; got {top}")
-    else:
-        A = s.formation.matrix
-        if A.shape != (n, n):
-            raise InputError(f"formation.adjacency must be {n} x {n} (one row per agent); got shape {A.shape}")
+    elif form.adjacency.shape != (n, n):
+        shape = form.adjacency.shape if form.adjacency.size else (0,)      # neither given
+        raise InputError(f"formation.adjacency must be {n} x {n} (one row per agent); got shape {shape}")
     ratio = s.sensing.sampling_period / s.simulation.dt
-    if abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+    if not np.isfinite(ratio) or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
         raise InputError(
             f"sensing.sampling_period must be a positive multiple of simulation.dt ({s.simulation.dt}); "
             f"got {s.sensing.sampling_period}")
@@ -364,6 +565,9 @@ def validate(s: Scenario) -> Scenario:
     if s.topology.hysteresis >= s.topology.comm_range:
         raise InputError(
             f"topology.hysteresis must be < topology.comm_range ({s.topology.comm_range}); got {s.topology.hysteresis}")
+    if not np.isfinite(s.simulation.duration / s.simulation.dt):
+        raise InputError(f"simulation.duration must be a finite number of steps simulation.dt ({s.simulation.dt}); "
+                         f"got {s.simulation.duration}")
     if s.simulation.steps < 1:
         raise InputError(f"simulation.duration must be at least one step dt; got {s.simulation.duration}")
     _check_leader(s)
@@ -379,8 +583,6 @@ def validate(s: Scenario) -> Scenario:
     for k, f in enumerate(s.failures):
         if f.agent > n:
             raise InputError(f"failures[{k}].agent must be between 1 and {n}; got {f.agent}")
-    _check_stability(s)
-    return s
 
 
 def _check_leader(s: Scenario) -> None:
@@ -407,57 +609,10 @@ def _check_leader(s: Scenario) -> None:
             f"{ld.tracking_gain} * {s.simulation.dt} (set simulation.allow_unstable = true to run it anyway)")
 
 
-# Above this many agents the dense checks (reachability through networkx, the exact spectral
-# bound through a dense eigenvalue solve) give way to sparse ones.
+#: Above this many agents the graph checks of :func:`reformation.topology.checks.check_formation`
+#: (reachability through networkx, the exact spectral bound through a dense eigenvalue solve)
+#: give way to sparse ones, and the run's analysis skips the dense resilience figures.
 DENSE_CHECK_MAX_AGENTS = 1000
-
-
-def _check_stability(s: Scenario) -> None:
-    if s.agents.count > DENSE_CHECK_MAX_AGENTS:
-        return _check_stability_sparse(s)
-    from reformation.topology.resilience import min_arc_cut, reaches_all, step_bound_spectral
-
-    A, root = s.adjacency_matrix(), s.agents.leader_index
-    if not reaches_all(A, root):
-        missing = [a + 1 for a in min_arc_cut(A, root).cut_off]
-        raise InputError(
-            f"{s.formation.field_name} must let the leader (agent {root + 1}) reach every agent along arcs of A; "
-            f"got no path to agents {missing}")
-    h = s.formation.gain * s.simulation.dt
-    bound = step_bound_spectral(A, s.agents.leader_index)
-    if not h < bound and not s.simulation.allow_unstable:
-        raise InputError(
-            f"formation.gain * simulation.dt must be < {bound:.6g} (exact spectral bound of the grounded "
-            f"Laplacian of A) for a stable Euler step; got {s.formation.gain} * {s.simulation.dt} = {h:.6g} "
-            f"(set simulation.allow_unstable = true to run it anyway)")
-
-
-def _check_stability_sparse(s: Scenario) -> None:
-    """The checks of :func:`_check_stability` for a large swarm, on the arc list: reachability
-    by breadth-first search, and Gershgorin's sufficient step bound ``gain * dt < 1 / d_max``
-    (``d_max`` the largest in-degree). Every eigenvalue of the Laplacian lies in a disc of
-    centre and radius ``d_i``, which ``1 - h lambda`` maps inside the unit disc, touching it only
-    at ``lambda = 0`` when ``h d_i < 1``; the exact bound can be larger."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import breadth_first_order
-
-    n, root = s.agents.count, s.agents.leader_index
-    arcs = s.formation.arc_array()
-    g = coo_matrix((np.ones(len(arcs)), (arcs[:, 1], arcs[:, 0])), shape=(n, n)).tocsr()   # sender -> receiver
-    reached = np.zeros(n, bool)
-    reached[breadth_first_order(g, root, directed=True, return_predecessors=False)] = True
-    if not reached.all():
-        missing = (np.flatnonzero(~reached)[:10] + 1).tolist()
-        raise InputError(
-            f"{s.formation.field_name} must let the leader (agent {root + 1}) reach every agent along arcs of A; "
-            f"got no path to {int((~reached).sum())} agents, first {missing}")
-    h = s.formation.gain * s.simulation.dt
-    d_max = int(np.bincount(arcs[:, 0], minlength=n).max()) if len(arcs) else 0
-    if d_max and not h * d_max < 1 and not s.simulation.allow_unstable:
-        raise InputError(
-            f"formation.gain * simulation.dt must be < {1 / d_max:.6g} (Gershgorin bound 1 / max in-degree, "
-            f"used above {DENSE_CHECK_MAX_AGENTS} agents) for a stable Euler step; got {s.formation.gain} * "
-            f"{s.simulation.dt} = {h:.6g} (set simulation.allow_unstable = true to run it anyway)")
 
 
 # --- files ---------------------------------------------------------------------------
@@ -502,13 +657,13 @@ def load_scenario(source: str | Path, overrides: dict | None = None, *, law: str
 
 
 def _override(raw: dict, overrides: dict | None, law: str | None) -> dict:
-    """Switch the law (``law`` or an ``avoidance.law`` override), then set the other keys."""
+    """Switch the law (``law`` or an ``avoidance.law`` override), then set the other keys.
+    ``raw`` is private to the caller (just read, or just built): it is changed in place."""
     overrides = dict(overrides or {})
     law = overrides.pop("avoidance.law", law)
     if law is not None:
-        raw = dict(raw)
         raw["avoidance"] = switch_law(raw.get("avoidance", {}), law)
-    return apply_overrides(raw, overrides) if overrides else raw
+    return _set_keys(raw, overrides) if overrides else raw
 
 
 def parse_assignments(items: list[str]) -> dict:
@@ -528,7 +683,24 @@ def parse_assignments(items: list[str]) -> dict:
 
 def apply_overrides(raw: dict, overrides: dict) -> dict:
     """Set dotted keys in a copy of a raw scenario mapping (list items by index)."""
-    raw = copy.deepcopy(raw)
+    # read-only arrays (a scenario's own) are immutable: shared, not copied
+    memo = {id(v): v for v in _leaves(raw) if isinstance(v, np.ndarray) and not v.flags.writeable}
+    return _set_keys(copy.deepcopy(raw, memo), overrides)
+
+
+def _leaves(node):
+    if isinstance(node, dict):
+        for v in node.values():
+            yield from _leaves(v) if isinstance(v, (dict, list)) else (v,)
+    elif isinstance(node, list):
+        for v in node:
+            if isinstance(v, (dict, list)):
+                yield from _leaves(v)
+
+
+def _set_keys(raw: dict, overrides: dict) -> dict:
+    """:func:`apply_overrides` in place. An array on the path of a key (``agents.positions.0``)
+    becomes its nested list first; the array itself is left as it is."""
     for key, value in overrides.items():
         parts = key.split(".")
         if not all(parts):
@@ -536,9 +708,13 @@ def apply_overrides(raw: dict, overrides: dict) -> dict:
         node = raw
         for depth, part in enumerate(parts[:-1]):
             if isinstance(node, list):
-                node = node[_list_index(node, part, parts[: depth + 1])]
+                at = _list_index(node, part, parts[: depth + 1])
             else:
-                node = node.setdefault(part, {})
+                at = part
+                node.setdefault(part, {})
+            if isinstance(node[at], np.ndarray):
+                node[at] = node[at].tolist()
+            node = node[at]
             if not isinstance(node, (dict, list)):
                 raise InputError(f"override key {key!r}: {'.'.join(parts[: depth + 1])} is not a table")
         last = parts[-1]
@@ -557,26 +733,32 @@ def _list_index(node: list, part: str, parts: list) -> int:
 
 def with_overrides(scenario: Scenario, overrides: dict) -> Scenario:
     """A copy of ``scenario`` with dotted-key overrides, validated again."""
-    return parse_scenario(_override(scenario_to_dict(scenario), overrides, None), source=scenario.name)
+    return parse_scenario(_override(_tables(scenario, plain=False), overrides, None), source=scenario.name)
 
 
 def scenario_to_dict(s: Scenario) -> dict:
     """The resolved scenario as a plain mapping (``None`` fields left out), TOML-ready."""
+    return _tables(s, plain=True)
+
+
+def _tables(s: Scenario, *, plain: bool) -> dict:
+    """The scenario as raw tables; ``plain=False`` keeps the arrays as they are (read-only,
+    already validated), for a round trip through :func:`parse_scenario` without lists."""
+    conv = _plain if plain else _plain_but_arrays
+
     def table(obj):
         out = {}
         for f in dataclasses.fields(obj):
             v = getattr(obj, f.name)
             if v is None:
                 continue
-            out[f.name] = _plain(v)
+            out[f.name] = conv(v)
         return out
 
     raw = {"name": s.name, "description": s.description}
     for name in _SECTIONS:
         raw[name] = table(getattr(s, name))
-    law = s.avoidance.build()
-    params = {f.name: _plain(getattr(law, f.name)) for f in dataclasses.fields(law)} if dataclasses.is_dataclass(law) else {}
-    raw["avoidance"] = {"law": s.avoidance.law, **params}
+    raw["avoidance"] = {"law": s.avoidance.law, **s.avoidance.params}
     for key in _LISTS:
         if getattr(s, key):
             raw[key] = [table(o) for o in getattr(s, key)]
@@ -586,7 +768,13 @@ def scenario_to_dict(s: Scenario) -> dict:
 def _plain(v):
     if isinstance(v, tuple):
         return [_plain(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return v.tolist()
     return v
+
+
+def _plain_but_arrays(v):
+    return v if isinstance(v, np.ndarray) else _plain(v)
 
 
 def dumps(s: Scenario) -> str:

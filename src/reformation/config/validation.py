@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import difflib
 import math
+import weakref
 from collections.abc import Iterable
 
 import numpy as np
 
-__all__ = ["InputError", "suggest", "check_finite_array", "build", "check"]
+__all__ = ["InputError", "suggest", "check_finite_array", "validate_adjacency", "build", "check", "readonly", "is_held"]
 
 
 class InputError(ValueError):
@@ -45,6 +46,67 @@ def check_finite_array(field: str, value, *, shape: tuple | None = None, ndim: i
     if not np.all(np.isfinite(arr)):
         raise InputError(f"{field} must be finite; got {value!r}")
     return arr
+
+
+def validate_adjacency(A, *, field: str = "adjacency") -> np.ndarray:
+    """Check an adjacency matrix and return it as an ``int8`` array.
+
+    Parameters
+    ----------
+    A : array_like
+        Square 0/1 matrix, ``a_ij = 1`` when agent ``j`` sends to agent ``i``.
+    field : str, optional
+        Name used in error messages.
+
+    Returns
+    -------
+    numpy.ndarray
+        A copy of ``A`` with dtype ``int8``.
+
+    Raises
+    ------
+    InputError
+        If ``A`` is not numeric, not 2-D, not square, empty, not finite, has entries other
+        than 0 and 1, or has a nonzero diagonal (self-loop).
+    """
+    try:
+        arr = np.asarray(A, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{field} must be a numeric matrix; got {A!r}") from None
+    if arr.ndim != 2:
+        raise InputError(f"{field} must be a 2-D matrix; got shape {arr.shape}")
+    if arr.shape[0] != arr.shape[1]:
+        raise InputError(f"{field} must be square; got shape {arr.shape}")
+    if arr.shape[0] == 0:
+        raise InputError(f"{field} must have at least one agent; got shape {arr.shape}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        i, j = map(int, np.argwhere(bad)[0])
+        raise InputError(f"{field} must be finite; got {arr[i, j]} at ({i}, {j})")
+    bad = (arr != 0) & (arr != 1)
+    if bad.any():
+        i, j = map(int, np.argwhere(bad)[0])
+        raise InputError(f"{field} entries must be 0 or 1; got {arr[i, j]:g} at ({i}, {j})")
+    diag = np.flatnonzero(np.diag(arr))
+    if diag.size:
+        i = int(diag[0])
+        raise InputError(f"{field} must have a zero diagonal (no self-loops); got 1 at ({i}, {i})")
+    return arr.astype(np.int8)
+
+
+_HELD: weakref.WeakValueDictionary = weakref.WeakValueDictionary()     # id -> array made by readonly()
+
+
+def readonly(arr: np.ndarray) -> np.ndarray:
+    """``arr`` marked read-only (in place) and returned; :func:`is_held` knows it from then on."""
+    arr.setflags(write=False)
+    _HELD[id(arr)] = arr
+    return arr
+
+
+def is_held(value) -> bool:
+    """Whether ``value`` is an array a rule made (read-only, validated): kept without a copy."""
+    return isinstance(value, np.ndarray) and _HELD.get(id(value)) is value
 
 
 def is_number(value) -> bool:
@@ -99,6 +161,8 @@ def text(field, value):
 
 
 def vector2(field, value):
+    if isinstance(value, (list, tuple)) and len(value) == 2 and is_number(value[0]) and is_number(value[1]):
+        return (float(value[0]), float(value[1]))           # the common case, without NumPy
     arr = check_finite_array(field, value, shape=(2,))
     return tuple(float(x) for x in arr)
 
@@ -110,6 +174,33 @@ def points(*, min_count: int = 1):
             raise _fail(field, f"a list of at least {min_count} [x, y] points", value)
         return tuple(tuple(float(x) for x in row) for row in arr)
     return rule
+
+
+def _finite_array(field, value, **kw) -> np.ndarray:
+    """:func:`check_finite_array`; an array that fails is shown in the message as its nested list."""
+    try:
+        return check_finite_array(field, value, **kw)
+    except InputError:
+        if isinstance(value, np.ndarray):
+            check_finite_array(field, value.tolist(), **kw)
+        raise
+
+
+def point_array(*, min_count: int = 1):
+    """Like :func:`points`, but the value is kept as a read-only ``(P, 2)`` float array,
+    checked vectorised (one conversion, one finiteness test)."""
+    def rule(field, value):
+        arr = _finite_array(field, value, shape=(None, 2))
+        if arr.shape[0] < min_count:
+            raise _fail(field, f"a list of at least {min_count} [x, y] points",
+                        value.tolist() if isinstance(value, np.ndarray) else value)
+        return readonly(np.array(arr, dtype=float))      # a copy: never a view of the caller's array
+    return rule
+
+
+def float_array(field, value):
+    """A 1-D finite float array, kept read-only."""
+    return readonly(np.array(_finite_array(field, value, ndim=1), dtype=float))
 
 
 def optional(rule):

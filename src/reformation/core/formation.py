@@ -88,7 +88,7 @@ def formation_velocity(
 ) -> np.ndarray:
     """Eq. (2) over the real-time adjacency: ``u_i = eps * sum_j a'_ij (p_j - p_i - r_ij)``.
 
-    ``r_ij = Delta_j - Delta_i`` (NOTES.md), so the summand is the disagreement
+    ``r_ij = Delta_j - Delta_i`` (docs/paper.md, eq. 2), so the summand is the disagreement
     ``xi_j - xi_i`` of the formation references ``xi = p - Delta``. ``received``
     ``(B, E, 2)``, if given, is the ``xi_j`` each arc delivered (delayed, held: see
     ``communication.py``); by default the senders' current ones. Returns a velocity

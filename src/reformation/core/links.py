@@ -84,6 +84,13 @@ def link_pairs(arcs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mapping each arc to its link (a bidirectional link owns two arcs)."""
     lo = np.minimum(arcs[:, 0], arcs[:, 1])
     hi = np.maximum(arcs[:, 0], arcs[:, 1])
+    m = int(hi.max()) + 1 if len(arcs) else 0
+    if len(arcs) and lo.min() >= 0 and m <= 2**31:
+        # one int64 key per pair, lo * m + hi, sorts as (lo, hi) does: a 1-D unique, ~10x faster
+        # than np.unique(axis=0) (which sorts rows as opaque bytes), same pairs, same inverse
+        keys, arc_link = np.unique(lo.astype(np.int64) * m + hi, return_inverse=True)
+        pairs = np.stack([keys // m, keys % m], axis=1).astype(lo.dtype, copy=False)
+        return pairs, arc_link.reshape(-1)
     pairs, arc_link = np.unique(np.stack([lo, hi], axis=1), axis=0, return_inverse=True)
     return pairs.reshape(-1, 2), arc_link.reshape(-1)
 

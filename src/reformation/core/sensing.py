@@ -3,7 +3,7 @@
 Each agent scans every ``t_s`` seconds and sees the obstacles within the detection
 radius ``R``. An obstacle's velocity is the finite difference of two consecutive
 samples taken while it was in range, ``V_o(t2) = (P_o(t2) - P_o(t1)) / t_s`` (eq. 3).
-Until two such samples exist the agent does not avoid that obstacle (NOTES.md).
+Until two such samples exist the agent does not avoid that obstacle (docs/paper.md, eq. 3).
 A sample may be missed (a sensor fault): the pair's state is then left as it was.
 Between samples the agent predicts the obstacle's position with the estimated velocity.
 ``oracle`` mode gives the true position and velocity of every obstacle in range.

@@ -71,7 +71,6 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     pos = traj["positions"][:, 0]
     obs = traj["obstacles"][:, 0]
     up = traj["up"][:, 0]
-    arcs = traj["arcs"]
     pairs = traj["link_pairs"]
     link_of_arc = traj["link_of_arc"]
     leader = int(traj["leader"])

@@ -1,4 +1,9 @@
-"""The model: arrays and parameters derived once from a scenario, and the state at t = 0."""
+"""The model: arrays and parameters derived once from a scenario, and the state at t = 0.
+
+``build_model`` is where a scenario meets the algorithms: it builds the law (bound to a
+:class:`~reformation.avoidance.base.LawContext`), the dynamics, the tracks and the
+operators once; the step only reads them.
+"""
 
 from __future__ import annotations
 
@@ -6,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reformation.avoidance.base import AvoidanceLaw, LawContext
 from reformation.config.scenario import Scenario, validate
 from reformation.core import sensing as sensing_mod
 from reformation.core.communication import CommState, init_comm
@@ -13,8 +19,10 @@ from reformation.core.formation import ConsensusOperator, consensus_operator
 from reformation.core.links import LinkState, init_links, link_pairs
 from reformation.core.spatial import use_tree
 from reformation.core.tracks import Tracks, make_tracks
+from reformation.dynamics.base import Dynamics, DynamicsState, check_step, dynamics_class
+from reformation.topology.checks import check_formation
 
-__all__ = ["Model", "SimState", "build_model", "initial_state"]
+__all__ = ["Model", "SimState", "build_model", "initial_state", "law_context"]
 
 
 @dataclass(frozen=True)
@@ -27,7 +35,9 @@ class Model:
     leader: int
     obstacles: Tracks             # M tracks
     leader_track: Tracks          # 1 track, batch 1: the reference is the same in every episode
-    law: object
+    law: AvoidanceLaw
+    law_context: LawContext       # what the law sees besides the perception (velocity: per step)
+    dynamics: Dynamics            # agents.dynamics: single integrator, unicycle, double integrator
     dt: float
     sample_every: int
     dwell_steps: int
@@ -46,10 +56,15 @@ class Model:
 @dataclass(frozen=True)
 class SimState:
     k: int
-    positions: np.ndarray         # (B, N, 2)
+    body: DynamicsState           # positions (B, N, 2); headings (B, N) and velocities (B, N, 2) where the dynamics has them
     links: LinkState
     sensing: sensing_mod.SensingState
     comm: CommState
+
+    @property
+    def positions(self) -> np.ndarray:
+        """``(B, N, 2)``: the points the controller drives (what formation, sensing and metrics see)."""
+        return self.body.positions
 
 
 def _leader_track(s: Scenario, batch: int) -> Tracks:
@@ -67,10 +82,29 @@ def _leader_track(s: Scenario, batch: int) -> Tracks:
     return make_tracks([spec], batch)
 
 
+def _dynamics(agents) -> Dynamics:
+    """The model named by ``agents.dynamics``, its parameters read from the ``[agents]`` fields
+    of the same names (so a dynamics registered from outside takes its own fields too)."""
+    import dataclasses
+
+    cls = dynamics_class(agents.dynamics)
+    return cls(**{f.name: getattr(agents, f.name) for f in dataclasses.fields(cls) if hasattr(agents, f.name)})
+
+
+def law_context(s: Scenario) -> LawContext:
+    """What the law of ``s`` sees besides the perception (the current velocity: per step)."""
+    return LawContext(dt=s.simulation.dt, agent_radius=s.agents.collision_radius,
+                      detection_radius=s.sensing.detection_radius)
+
+
 def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | None = None) -> Model:
     """Arrays of ``scenario`` for ``batch`` episodes; ``obstacle_specs`` (track dicts whose
     values may carry a leading batch axis) replace the scenario's obstacle tracks."""
     s = validate(scenario)
+    check_formation(s)            # the graph checks (leader reaches all, gain * dt bound): InputError
+    dynamics = _dynamics(s.agents)
+    context = law_context(s)
+    check_step(dynamics, s.simulation.dt)
     arcs = s.formation.arc_array()
     pairs, link_of_arc = link_pairs(arcs)
     n = s.agents.count
@@ -81,13 +115,14 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
         scenario=s, arcs=arcs, offsets=np.asarray(s.agents.offsets, float), leader=s.agents.leader_index,
         obstacles=make_tracks(obstacle_specs if obstacle_specs is not None else [o.track() for o in s.obstacles], batch),
         leader_track=_leader_track(s, 1),
-        law=s.avoidance.build(), dt=s.simulation.dt,
+        law=s.avoidance.build().resolve(context), dt=s.simulation.dt, law_context=context,
+        dynamics=dynamics,
         sample_every=int(round(s.sensing.sampling_period / s.simulation.dt)),
         dwell_steps=int(np.ceil(s.topology.dwell_time / s.simulation.dt - 1e-9)),
         link_pairs=pairs, link_of_arc=link_of_arc,
         intruders=make_tracks([o.track() for o in s.intruders], batch),
         forged_offset=np.asarray([o.forged_offset for o in s.intruders], float).reshape(-1, 2),
-        arc_keys=np.sort(arcs[:, 0].astype(np.int64) * n + arcs[:, 1]),
+        arc_keys=arcs[:, 0].astype(np.int64) * n + arcs[:, 1],      # sorted: arcs are row-major sorted
         stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
         ideal_links=(s.faults.loss_model == "none" and s.faults.delay_steps == 0
                      and not np.isfinite(fail["stop_transmitting"]).any()),
@@ -101,8 +136,9 @@ def initial_state(model: Model, positions: np.ndarray | None = None) -> SimState
     if positions is None:
         positions = np.asarray(model.scenario.agents.positions, float)[None].repeat(model.obstacles.batch, 0)
     B, N, _ = positions.shape
+    headings = model.scenario.agents.headings
     return SimState(
-        k=0, positions=positions,
+        k=0, body=model.dynamics.init(positions, None if headings is None else np.asarray(headings, float)),
         links=init_links(positions, model.arcs, comm_range=model.scenario.topology.comm_range),
         sensing=(sensing_mod.init_pair_sensing if model.pair_sensing else sensing_mod.init_sensing)(
             B, N, model.obstacles.count),

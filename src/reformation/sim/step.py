@@ -1,32 +1,45 @@
-"""The only time loop. ``step`` is a pure function of the state and the model.
+"""One step of the closed loop, a pure function of the state and the model, composed of
+named stages in this order (per step ``k`` at ``t = k dt``):
 
-Per step ``k`` at ``t = k dt`` (explicit Euler, the paper's gains as continuous-time gains):
+===================  ===========================================================================
+stage                what it computes
+===================  ===========================================================================
+``obstacles``        the obstacles' true positions and velocities on their exact tracks
+``links``            ``A'(k) = A o 1[d_ij <= R_c]`` (eq. 11, optional hysteresis / dwell)
+``sensing``          at each sampling instant (every ``t_s``) the eq. (3) estimates
+``communication``    which arcs deliver (loss, delay, silent senders)
+``consensus``        eq. (2) over the delivering arcs of ``A'(k)`` (plus admitted senders
+                     under open trust)
+``leader``           the leader's drive ``v_ref + k_track (p_ref - p_leader)``, and ``v_ref``
+                     for followers with feed-forward: the nominal velocity
+``avoidance``        the law's push, from the nominal (pre-avoidance) relative velocity
+``action``           an outside correction (a learning agent's action), added; none by default
+``dynamics``         the desired velocity ``nominal + u_obs + action`` through the dynamics
+                     (single integrator: ``p(k+1) = p(k) + dt v``, eq. 10); agents that have
+                     stopped moving keep their place
+===================  ===========================================================================
 
-1. obstacles move along their exact tracks;
-2. links: ``A'(k) = A o 1[d_ij <= R_c]`` (eq. 11, with optional hysteresis / dwell);
-3. sensing: at each sampling instant (every ``t_s``) eq. (3) updates the estimates;
-4. nominal velocity: eq. (2) over ``A'(k)``, plus the leader's drive
-   ``v_ref + k_track (p_ref - p_leader)``, plus ``v_ref`` for followers with feed-forward;
-5. avoidance push from the law, from the nominal (pre-avoidance) relative velocity;
-6. ``p(k+1) = p(k) + dt (u_nominal + u_obs)`` (eq. 10).
+Each stage is a plain function below; :func:`step` calls them in order.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from reformation.avoidance import apply_law
 from reformation.core import sensing as sensing_mod
 from reformation.core.communication import deliver
 from reformation.core.formation import admitted_consensus_velocity, formation_velocity
 from reformation.core.links import update_links
 from reformation.core.spatial import Pairs, pairs_within
 from reformation.core.tracks import evaluate
+from reformation.dynamics.base import DynamicsState
 from reformation.sim.model import Model, SimState
 
-__all__ = ["StepInfo", "step"]
+__all__ = ["StepInfo", "step", "obstacles_stage", "links_stage", "sensing_stage", "communication_stage",
+           "consensus_stage", "leader_stage", "avoidance_stage", "dynamics_stage"]
 
 
 @dataclass(frozen=True)
@@ -37,68 +50,145 @@ class StepInfo:
     up: np.ndarray                # (B, E) A'(k) on the arcs of A
     nominal: np.ndarray           # (B, N, 2)
     u_obs: np.ndarray             # (B, N, 2)
-    velocity: np.ndarray          # (B, N, 2)
+    velocity: np.ndarray          # (B, N, 2) the velocity the agents moved with over the step
     perception: sensing_mod.Perception | sensing_mod.PairPerception
     lost: np.ndarray              # (B, E) in range but the packet was lost
     silent: np.ndarray            # (B, E) in range but the sender had stopped transmitting
     admitted_extra: Pairs | None  # (episode, receiver, sender) admitted outside A under open trust
     infeasible: np.ndarray | None = None  # (B, N) the law could not find a safe command
+    desired: np.ndarray | None = None     # (B, N, 2) nominal + u_obs + action, the dynamics' input
 
 
-def step(state: SimState, model: Model, rng: np.random.Generator) -> tuple[SimState, StepInfo]:
-    """Advance one Euler step; returns the next state and what was computed at this one."""
+def obstacles_stage(model: Model, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """True obstacle positions and velocities ``(B, M, 2)`` at ``t``."""
+    return evaluate(model.obstacles, t)
+
+
+def links_stage(state: SimState, model: Model):
+    """``A'(k)`` (eq. 11) from the current positions."""
+    top = model.scenario.topology
+    return update_links(state.links, state.positions, model.arcs, comm_range=top.comm_range,
+                        hysteresis=top.hysteresis, dwell_steps=model.dwell_steps,
+                        pairs=model.link_pairs, link_of_arc=model.link_of_arc)
+
+
+def sensing_stage(state: SimState, model: Model, rng, t: float, obs_pos: np.ndarray, obs_vel: np.ndarray):
+    """``(sensing state, perception)``: eq. (3) samples every ``t_s``, or the oracle."""
     s = model.scenario
-    t = state.k * model.dt
-    p = state.positions
-    obs_pos, obs_vel = evaluate(model.obstacles, t)
-    links = update_links(state.links, p, model.arcs, comm_range=s.topology.comm_range,
-                         hysteresis=s.topology.hysteresis, dwell_steps=model.dwell_steps,
-                         pairs=model.link_pairs, link_of_arc=model.link_of_arc)
-    sens = state.sensing
+    p, sens = state.positions, state.sensing
     R = s.sensing.detection_radius
     if s.sensing.mode == "oracle" and model.pair_sensing:
-        perception = sensing_mod.oracle_pairs(p, obs_pos, obs_vel, detection_radius=R, search="tree")
-    elif s.sensing.mode == "oracle":
-        perception = sensing_mod.oracle(p, obs_pos, obs_vel, detection_radius=R)
-    else:
-        if state.k % model.sample_every == 0:
-            kw = dict(detection_radius=R, noise_std=s.sensing.noise_std, rng=rng,
-                      missed_probability=s.faults.missed_sample_probability)
-            if model.pair_sensing:
-                sens = sensing_mod.sample_pairs(sens, p, obs_pos, t, search="tree", **kw)
-            else:
-                sens = sensing_mod.sample(sens, p, obs_pos, t, **kw)
-        perception = (sensing_mod.perceive_pairs if model.pair_sensing else sensing_mod.perceive)(sens, t)
+        return sens, sensing_mod.oracle_pairs(p, obs_pos, obs_vel, detection_radius=R, search="tree")
+    if s.sensing.mode == "oracle":
+        return sens, sensing_mod.oracle(p, obs_pos, obs_vel, detection_radius=R)
+    if state.k % model.sample_every == 0:
+        kw = dict(detection_radius=R, noise_std=s.sensing.noise_std, rng=rng,
+                  missed_probability=s.faults.missed_sample_probability)
+        if model.pair_sensing:
+            sens = sensing_mod.sample_pairs(sens, p, obs_pos, t, search="tree", **kw)
+        else:
+            sens = sensing_mod.sample(sens, p, obs_pos, t, **kw)
+    return sens, (sensing_mod.perceive_pairs if model.pair_sensing else sensing_mod.perceive)(sens, t)
+
+
+def communication_stage(state: SimState, model: Model, rng, t: float, up: np.ndarray):
+    """``(comm state, active, received, lost, silent, transmitting)``: which arcs of ``A'(k)``
+    deliver, and what (``received`` ``None``: every active arc delivers ``xi_j(k)``)."""
+    p = state.positions
     xi = p - model.offsets[None]
     transmitting = np.broadcast_to(t < model.stop_transmitting_time, p.shape[:2])
     if model.ideal_links:            # no loss, delay or silent sender: every arc in range delivers xi_j(k)
-        comm, active, received = state.comm, links.up, None
-        lost = silent = np.zeros_like(links.up)
-    else:
-        comm, delivery = deliver(state.comm, xi, links.up, transmitting, model.arcs, s.faults, rng)
-        active, received, lost, silent = delivery.active, delivery.value, delivery.lost, delivery.silent
-    nominal = formation_velocity(p, model.offsets, model.arcs, active, gain=s.formation.gain, received=received,
-                                 operator=model.consensus)
+        nothing = np.zeros_like(up)
+        return state.comm, up, None, nothing, nothing, transmitting
+    comm, delivery = deliver(state.comm, xi, up, transmitting, model.arcs, model.scenario.faults, rng)
+    return comm, delivery.active, delivery.value, delivery.lost, delivery.silent, transmitting
+
+
+def consensus_stage(state: SimState, model: Model, t: float, active, received, transmitting):
+    """``(u_form (B, N, 2), admitted_extra)``: eq. (2) over the delivering arcs, plus, under
+    ``open`` trust, every sender admitted outside A."""
+    s = model.scenario
+    p = state.positions
+    u = formation_velocity(p, model.offsets, model.arcs, active, gain=s.formation.gain, received=received,
+                           operator=model.consensus)
     admitted_extra = None
     if s.topology.trust == "open":      # under the whitelist nothing outside A is ever admitted (eq. 11)
         admitted_extra = _admit_extra(model, p, transmitting, t)
         if len(admitted_extra):
-            nominal = nominal + admitted_consensus_velocity(
+            xi = p - model.offsets[None]
+            u = u + admitted_consensus_velocity(
                 xi, np.concatenate([xi, _forged(model, t)], axis=1), admitted_extra, gain=s.formation.gain)
+    return u, admitted_extra
+
+
+def leader_stage(state: SimState, model: Model, t: float, u_form: np.ndarray) -> np.ndarray:
+    """The nominal velocity: ``u_form`` plus the leader's drive (and ``v_ref`` for followers
+    with feed-forward). Modifies ``u_form`` in place and returns it."""
+    s = model.scenario
     ref_pos, ref_vel = evaluate(model.leader_track, t)                  # (1, 1, 2), broadcast over B
-    drive = ref_vel[:, 0] + s.leader.tracking_gain * (ref_pos[:, 0] - p[:, model.leader])
+    drive = ref_vel[:, 0] + s.leader.tracking_gain * (ref_pos[:, 0] - state.positions[:, model.leader])
+    nominal = u_form
     if s.formation.feedforward:
         nominal = nominal + ref_vel
         nominal[:, model.leader] += drive - ref_vel[:, 0]
     else:
         nominal[:, model.leader] += drive
-    u_obs, infeasible = apply_law(model.law, p, nominal, perception)
-    velocity = nominal + u_obs
-    velocity = np.where((t >= model.stop_moving_time)[None, :, None], 0.0, velocity)
-    nxt = SimState(k=state.k + 1, positions=p + model.dt * velocity, links=links, sensing=sens, comm=comm)
+    return nominal
+
+
+def avoidance_stage(state: SimState, model: Model, nominal: np.ndarray, perception):
+    """``(u_obs, infeasible)`` of the model's law, which sees the current velocity where the
+    dynamics has one."""
+    velocity = model.dynamics.current_velocity(state.body)
+    context = model.law_context if velocity is None else dataclasses.replace(model.law_context, velocity=velocity)
+    return model.law.push(state.positions, nominal, perception, context)
+
+
+def dynamics_stage(state: SimState, model: Model, t: float, desired: np.ndarray):
+    """``(next body, applied velocity (B, N, 2))``: the desired velocity through the dynamics;
+    an agent that has stopped moving (``failures``) keeps its place, with zero velocity."""
+    dyn = model.dynamics
+    stopped = t >= model.stop_moving_time                               # (N,)
+    if stopped.any():
+        desired = np.where(stopped[None, :, None], 0.0, desired)
+    body, velocity = dyn.integrate(state.body, dyn.command(state.body, desired), model.dt)
+    if stopped.any():
+        body = _hold(body, state.body, stopped)
+        velocity = np.where(stopped[None, :, None], 0.0, velocity)
+    return body, velocity
+
+
+def _hold(body: DynamicsState, before: DynamicsState, stopped: np.ndarray) -> DynamicsState:
+    """``body`` with the ``stopped`` agents (N,) put back where they were, at rest."""
+    keep = {"positions": np.where(stopped[None, :, None], before.positions, body.positions)}
+    if body.headings is not None:
+        keep["headings"] = np.where(stopped[None], before.headings, body.headings)
+    if body.velocities is not None:
+        keep["velocities"] = np.where(stopped[None, :, None], 0.0, body.velocities)
+    return dataclasses.replace(body, **keep)
+
+
+def step(state: SimState, model: Model, rng: np.random.Generator, *,
+         action: np.ndarray | None = None) -> tuple[SimState, StepInfo]:
+    """Advance one step; returns the next state and what was computed at this one.
+
+    ``action`` ``(B, N, 2)``, optional: a velocity added to ``nominal + u_obs`` before the
+    dynamics (the slot of a learning agent's correction).
+    """
+    t = state.k * model.dt
+    obs_pos, obs_vel = obstacles_stage(model, t)
+    links = links_stage(state, model)
+    sens, perception = sensing_stage(state, model, rng, t, obs_pos, obs_vel)
+    comm, active, received, lost, silent, transmitting = communication_stage(state, model, rng, t, links.up)
+    u_form, admitted_extra = consensus_stage(state, model, t, active, received, transmitting)
+    nominal = leader_stage(state, model, t, u_form)
+    u_obs, infeasible = avoidance_stage(state, model, nominal, perception)
+    desired = nominal + u_obs if action is None else nominal + u_obs + action
+    body, velocity = dynamics_stage(state, model, t, desired)
+    nxt = SimState(k=state.k + 1, body=body, links=links, sensing=sens, comm=comm)
     info = StepInfo(t=t, obstacle_pos=obs_pos, obstacle_vel=obs_vel, up=links.up, nominal=nominal,
                     u_obs=u_obs, velocity=velocity, perception=perception, lost=lost,
-                    silent=silent, admitted_extra=admitted_extra, infeasible=infeasible)
+                    silent=silent, admitted_extra=admitted_extra, infeasible=infeasible, desired=desired)
     return nxt, info
 
 

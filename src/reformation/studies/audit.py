@@ -5,7 +5,7 @@ Theorem 1 of the paper says that the push of eqs. (4)-(8) makes the miss distanc
 approach configurations as the law's gate sees them and counts, for each law, in how
 many of them the push really increases ``d_m``.
 
-Notation (NOTES.md): ``P = p_o - p_i`` (obstacle minus agent), ``V = v_i - v_o`` (agent
+Notation (docs/paper.md): ``P = p_o - p_i`` (obstacle minus agent), ``V = v_i - v_o`` (agent
 minus obstacle), ``X = -P``, and ``a x b = a_x b_y - a_y b_x``. The miss distance is
 ``d_m = |P x V| / |V|``.
 

@@ -142,8 +142,13 @@ def run_metrics(scenario: Scenario) -> dict:
 
 
 def _law_params(scenario: Scenario) -> str:
-    params = scenario.avoidance.params
-    return ", ".join(f"{k}={v}" for k, v in params.items())
+    """The law's parameters as the run used them (those left to the run resolved from it)."""
+    import dataclasses
+
+    from reformation.sim.model import law_context
+
+    law = scenario.avoidance.build().resolve(law_context(scenario))
+    return ", ".join(f"{f.name}={getattr(law, f.name)}" for f in dataclasses.fields(law))
 
 
 def _job(item):

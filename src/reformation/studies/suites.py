@@ -175,7 +175,8 @@ def _encounter(label: str, seed: int, index: int) -> Scenario:
                         f"nominal miss {miss:+.3f} m at the leader, heading {math.degrees(heading):.1f} deg"),
         "simulation": {"dt": 0.05, "duration": float(duration), "seed": _sim_seed(rng)},
         "agents": {"positions": [leader0.tolist(), follower_slot.tolist()],
-                   "offsets": [[0.0, 0.0], follower_slot.tolist()], "leader": 1},
+                   "offsets": [[0.0, 0.0], follower_slot.tolist()], "leader": 1,
+                   "collision_radius": 0.2},             # ORCA's agent radius, as in the built-ins
         #                        1  2   (a_21 = 1: the leader sends to the follower)
         "formation": {"gain": 1.0, "adjacency": [[0, 0], [1, 0]], "feedforward": True},
         "leader": {"motion": "constant_velocity", "velocity": (R @ v_a).tolist(), "start_time": 0.0},

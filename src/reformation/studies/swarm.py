@@ -72,10 +72,14 @@ def lattice_swarm(n_agents: int, n_obstacles: int, *, seed: int = 0, spacing: fl
     grid = np.stack([idx % cols, idx // cols], axis=1)
     pos = grid * float(spacing)
     leader = int(np.argmin(np.abs(grid - grid.mean(axis=0)).sum(axis=1)))
-    at = {tuple(g): k for k, g in enumerate(grid.tolist())}
-    links = [(k, at[(x + dx, y + dy)]) for k, (x, y) in enumerate(grid.tolist())
-             for dx, dy in ((1, 0), (0, 1), (1, 1)) if (x + dx, y + dy) in at]
-    arcs = [(i, j) for a, b in links for i, j in ((a, b), (b, a)) if i != leader]   # (receiver, sender)
+    # links of agent k to its right, upper and upper-right neighbours, in the order (k, direction)
+    step = np.array([(1, 0), (0, 1), (1, 1)])
+    tx, ty = grid[:, :1] + step[:, 0], grid[:, 1:] + step[:, 1]          # (N, 3) neighbour cells
+    target = ty * cols + tx
+    on = (tx < cols) & (target < n)                                       # the cell holds an agent
+    links = np.stack([np.broadcast_to(idx[:, None], on.shape)[on], target[on]], axis=1)
+    both = np.stack([links, links[:, ::-1]], axis=1).reshape(-1, 2)      # (a, b) then (b, a)
+    arcs = both[both[:, 0] != leader]                                     # (receiver, sender)
     rng = np.random.default_rng(seed)
     lo, hi = pos.min(axis=0) - spacing, pos.max(axis=0) + spacing
     o_pos = rng.uniform(lo, hi, (m, 2))
@@ -86,15 +90,15 @@ def lattice_swarm(n_agents: int, n_obstacles: int, *, seed: int = 0, spacing: fl
         "name": f"lattice-swarm-{n}x{m}",
         "description": f"{n} agents on a lattice, sparse graph (about 3 links per agent), {m} linear obstacles",
         "simulation": {"dt": 0.05, "duration": float(duration), "seed": int(seed)},
-        "agents": {"positions": pos.tolist(), "offsets": (pos - pos[leader]).tolist(), "leader": leader + 1,
+        "agents": {"positions": pos, "offsets": pos - pos[leader], "leader": leader + 1,
                    "collision_radius": 0.1},
-        "formation": {"gain": 1.0, "arcs": [[i + 1, j + 1] for i, j in arcs], "feedforward": bool(feedforward)},
+        "formation": {"gain": 1.0, "arcs": arcs + 1, "feedforward": bool(feedforward)},
         "leader": {"motion": "constant_velocity", "velocity": [0.1, 0.1]},
         "sensing": {"detection_radius": 1.0, "sampling_period": 0.1},
         "avoidance": {"law": law},
         "topology": {"comm_range": 1.6 * float(spacing)},
-        "obstacles": [{"motion": "linear", "position": p.tolist(), "velocity": v.tolist(), "collision_radius": 0.2}
-                      for p, v in zip(o_pos, o_vel)],
+        "obstacles": [{"motion": "linear", "position": p, "velocity": v, "collision_radius": 0.2}
+                      for p, v in zip(o_pos.tolist(), o_vel.tolist())],
     }
     for table, values in (extra or {}).items():
         # tables are merged key by key; lists of tables ([[failures]], [[intruders]], ...) replace

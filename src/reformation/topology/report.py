@@ -11,7 +11,43 @@ import numpy as np
 from reformation.topology.resilience import analyze, theorem2_verdict, validate_adjacency
 from reformation.config.validation import InputError
 
-__all__ = ["topology_report", "report_text"]
+__all__ = ["analyze_topology", "topology_report", "report_text"]
+
+
+def analyze_topology(source, *, root: int | None = None) -> dict:
+    """Theorem 2 for a scenario or a graph: the :func:`topology_report` of ``source``.
+
+    Parameters
+    ----------
+    source : Scenario, array_like of shape (N, N), or networkx.DiGraph
+        A scenario (its ``formation`` graph; the root defaults to its leader), an adjacency
+        matrix with ``a_ij = 1`` when agent j sends to agent i, or a directed graph whose arc
+        ``j -> i`` means j sends to i (nodes in sorted order are agents 1..N).
+    root : int, optional
+        The root, numbered from 1; default the scenario's leader, else 1.
+
+    Examples
+    --------
+    A directed ring of three agents survives no arc deletion; with both directions it
+    survives one.
+
+    >>> import networkx as nx
+    >>> analyze_topology(nx.DiGraph([(1, 2), (2, 3), (3, 1)]))["fixed_root_resilience"]
+    0
+    >>> analyze_topology(nx.DiGraph([(1, 2), (2, 3), (3, 1), (2, 1), (3, 2), (1, 3)]))["fixed_root_resilience"]
+    1
+    """
+    import networkx as nx
+
+    from reformation.config.scenario import Scenario
+
+    if isinstance(source, Scenario):
+        A, default_root = source.adjacency_matrix(), source.agents.leader
+    elif isinstance(source, nx.DiGraph):
+        A, default_root = nx.to_numpy_array(source, nodelist=sorted(source.nodes), weight=None).T, 1
+    else:
+        A, default_root = source, 1
+    return topology_report(A, default_root if root is None else root)
 
 
 def topology_report(A, root: int) -> dict:

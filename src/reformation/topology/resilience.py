@@ -58,7 +58,7 @@ import networkx as nx
 import numpy as np
 from networkx.algorithms.flow import edmonds_karp
 
-from reformation.config.validation import InputError
+from reformation.config.validation import InputError, validate_adjacency  # validate_adjacency: re-exported
 
 __all__ = [
     "ArcCut",
@@ -179,52 +179,6 @@ class Verdict:
 # ---------------------------------------------------------------------------------------
 # Validation and conversion
 # ---------------------------------------------------------------------------------------
-
-
-def validate_adjacency(A, *, field: str = "adjacency") -> np.ndarray:
-    """Check an adjacency matrix and return it as an ``int8`` array.
-
-    Parameters
-    ----------
-    A : array_like
-        Square 0/1 matrix, ``a_ij = 1`` when agent ``j`` sends to agent ``i``.
-    field : str, optional
-        Name used in error messages.
-
-    Returns
-    -------
-    numpy.ndarray
-        A copy of ``A`` with dtype ``int8``.
-
-    Raises
-    ------
-    InputError
-        If ``A`` is not numeric, not 2-D, not square, empty, not finite, has entries other
-        than 0 and 1, or has a nonzero diagonal (self-loop).
-    """
-    try:
-        arr = np.asarray(A, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(f"{field} must be a numeric matrix; got {A!r}") from None
-    if arr.ndim != 2:
-        raise InputError(f"{field} must be a 2-D matrix; got shape {arr.shape}")
-    if arr.shape[0] != arr.shape[1]:
-        raise InputError(f"{field} must be square; got shape {arr.shape}")
-    if arr.shape[0] == 0:
-        raise InputError(f"{field} must have at least one agent; got shape {arr.shape}")
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        i, j = map(int, np.argwhere(bad)[0])
-        raise InputError(f"{field} must be finite; got {arr[i, j]} at ({i}, {j})")
-    bad = (arr != 0) & (arr != 1)
-    if bad.any():
-        i, j = map(int, np.argwhere(bad)[0])
-        raise InputError(f"{field} entries must be 0 or 1; got {arr[i, j]:g} at ({i}, {j})")
-    diag = np.flatnonzero(np.diag(arr))
-    if diag.size:
-        i = int(diag[0])
-        raise InputError(f"{field} must have a zero diagonal (no self-loops); got 1 at ({i}, {i})")
-    return arr.astype(np.int8)
 
 
 def validate_root(A, root, *, field: str = "root") -> int:
@@ -534,14 +488,6 @@ def _any_root_solve(A: np.ndarray) -> tuple[int, tuple[int, int] | None]:
         if value < best:
             best, best_pair = value, (x, y)
             if best == 0:
-                break
-    return best, best_pair
-    h = _any_root_network(A)
-    for x, y in combinations(range(n), 2):
-        value = nx.maximum_flow_value(h, x, n + y, flow_func=edmonds_karp)
-        if value < best:
-            best, best_pair = int(value), (x, y)
-            if best == lower:
                 break
     return best, best_pair
 

@@ -1,0 +1,35 @@
+"""Avoidance effort and path length, per agent.
+
+* ``avoidance_active_steps``: steps with a nonzero avoidance term ``|u_obs| > 0``;
+* ``intervention_effort``: ``sum |u_obs| dt``; ``path_length``: ``sum |v| dt``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from reformation.core.geometry import norm2
+from reformation.metrics.base import Metric
+
+__all__ = ["Effort"]
+
+
+class Effort(Metric):
+    name = "effort"
+
+    def init(self, context):
+        B, N = context.batch, context.n_agents
+        self.dt = context.dt
+        self.avoid_steps = np.zeros((B, N), int)
+        self.effort = np.zeros((B, N))
+        self.path_length = np.zeros((B, N))
+
+    def update(self, frame):
+        push = norm2(frame.u_obs)
+        self.avoid_steps += push > 0
+        self.effort += push * self.dt
+        self.path_length += norm2(frame.velocity) * self.dt
+
+    def finalize(self):
+        return {}, {"avoidance_active_steps": self.avoid_steps, "intervention_effort": self.effort,
+                    "path_length": self.path_length}

@@ -1,0 +1,24 @@
+"""``infeasible_steps``: per agent, steps where the law reported no safe command (the barrier
+QP or the ORCA LP infeasible); never silently dropped."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from reformation.metrics.base import Metric
+
+__all__ = ["InfeasibleSteps"]
+
+
+class InfeasibleSteps(Metric):
+    name = "infeasible"
+
+    def init(self, context):
+        self.steps = np.zeros((context.batch, context.n_agents), int)
+
+    def update(self, frame):
+        if frame.infeasible is not None:
+            self.steps += frame.infeasible
+
+    def finalize(self):
+        return {}, {"infeasible_steps": self.steps}

@@ -1,0 +1,72 @@
+"""What a run is measured against: the predictions and checks printed beside its metrics.
+
+* ``gain_dt``: ``formation.gain * simulation.dt``, against the step bounds;
+* ``predicted_resilience``: the arcs A may lose while the leader still reaches everyone
+  (Theorem 2, :func:`reformation.topology.resilience.fixed_root_resilience`), and
+  ``outage_exceeded_resilience``: whether the run lost more at once after settling;
+* ``step_bound_gershgorin``, ``step_bound_spectral``: the sufficient and the exact bound on
+  ``gain * dt`` (``None`` where unbounded);
+* with intruders: :func:`intruder_effect`, the deviation they cause.
+
+Theorem 2 and the spectral bound take a max-flow per agent and a dense eigen-solve: above
+``DENSE_CHECK_MAX_AGENTS`` agents they are left out (``None``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from reformation.config.scenario import DENSE_CHECK_MAX_AGENTS, Scenario
+from reformation.sim.model import build_model, initial_state
+from reformation.sim.rollout import rollout
+from reformation.sim.trajectory import TrajectoryRecorder
+from reformation.topology.resilience import fixed_root_resilience, step_bound_gershgorin, step_bound_spectral
+
+__all__ = ["run_analysis", "intruder_effect"]
+
+
+def _finite(x: float):
+    return None if x == float("inf") else float(x)
+
+
+def run_analysis(scenario: Scenario, metrics: dict) -> dict:
+    """The predictions for ``scenario`` and how the run's ``metrics`` (one episode) compare."""
+    s = scenario
+    out = {"gain_dt": s.formation.gain * s.simulation.dt, "predicted_resilience": None}
+    if s.agents.count <= DENSE_CHECK_MAX_AGENTS:     # max-flow per agent and a dense eigen-solve
+        A, root = s.adjacency_matrix(), s.agents.leader_index
+        predicted = fixed_root_resilience(A, root)
+        out.update({"predicted_resilience": predicted,
+                    "outage_exceeded_resilience": metrics["max_simultaneous_outage"] > predicted,
+                    "step_bound_gershgorin": _finite(step_bound_gershgorin(A)),
+                    "step_bound_spectral": _finite(step_bound_spectral(A, root))})
+    if s.intruders:
+        out.update(intruder_effect(s))
+    return out
+
+
+def _recorded_positions(scenario: Scenario) -> np.ndarray:
+    """``(T, N, 2)``: the recorded positions of a single run of ``scenario``."""
+    model = build_model(scenario)
+    s = model.scenario
+    recorder = TrajectoryRecorder(model, every=s.simulation.record_every, steps=s.simulation.steps)
+    rollout(model, initial_state(model), np.random.default_rng(s.simulation.seed), observers=[recorder])
+    return recorder.finalize().positions[:, 0]
+
+
+def intruder_effect(scenario: Scenario) -> dict:
+    """Deviation of each agent from the same run without the intruders.
+
+    Returns ``intruder_deviation_max`` and ``intruder_deviation_final`` (lists over agents,
+    m) and ``bit_identical`` (every recorded position equal).
+    """
+    with_them = _recorded_positions(scenario)
+    without = _recorded_positions(dataclasses.replace(scenario, intruders=()))
+    dev = np.linalg.norm(with_them - without, axis=-1)
+    return {
+        "intruder_deviation_max": [float(x) for x in dev.max(axis=0)],
+        "intruder_deviation_final": [float(x) for x in dev[-1]],
+        "bit_identical": bool(np.array_equal(with_them, without)),
+    }
