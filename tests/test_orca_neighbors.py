@@ -8,7 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from reformation.avoidance import orca
+
+from reformation.core import sizes
 from reformation.avoidance.orca import ORCALaw, neighbors, orca_step, orca_velocity
 from reformation.core.sensing import Perception
 
@@ -161,10 +162,10 @@ def test_law_output_equal_through_both_paths(monkeypatch, activation):
     per = Perception(pos[:, :, None] + rng.uniform(-1, 1, (B, N, M, 2)), rng.uniform(-1, 1, (B, N, M, 2)),
                      rng.random((B, N, M)) < 0.5)
     law = ORCALaw(activation=activation, radius=0.3, neighbor_distance=2.0, max_neighbors=6)
-    monkeypatch.setattr(orca, "KDTREE_MIN_AGENTS", 10**9)              # dense
+    monkeypatch.setattr(sizes, "ORCA_TREE_MIN_AGENTS", 10**9)          # dense
     v_dense, bad_dense = law.velocity(pos, vel, per)
     lines_dense = law.lines(pos, vel, per)
-    monkeypatch.setattr(orca, "KDTREE_MIN_AGENTS", 0)                  # KD-tree
+    monkeypatch.setattr(sizes, "ORCA_TREE_MIN_AGENTS", 0)              # KD-tree
     v_tree, bad_tree = law.velocity(pos, vel, per)
     lines_tree = law.lines(pos, vel, per)
     np.testing.assert_array_equal(v_dense, v_tree)

@@ -55,15 +55,24 @@ def test_state_shapes_and_defaults(rng):
     assert s.positions is p and s.headings is None and s.velocities is None
     u = Unicycle().init(p)
     np.testing.assert_array_equal(u.headings, np.zeros((3, 4)))             # default 0 rad
-    assert u.velocities is None
+    np.testing.assert_array_equal(u.velocities, np.zeros((3, 4, 2)))        # starts at rest
     u = Unicycle().init(p, np.array([0.0, PI, -PI, 3 * PI]))                # (N,) broadcast over B
     np.testing.assert_array_equal(u.headings, np.broadcast_to([0.0, PI, PI, PI], (3, 4)))
     d = DoubleIntegrator().init(p)
     np.testing.assert_array_equal(d.velocities, np.zeros((3, 4, 2)))        # initial velocity 0
     assert d.headings is None
     assert SingleIntegrator().current_velocity(s) is None
-    assert Unicycle().current_velocity(u) is None
+    np.testing.assert_array_equal(Unicycle().current_velocity(u), np.zeros_like(u.positions))   # at rest
     assert DoubleIntegrator().current_velocity(d) is d.velocities
+
+
+def test_unicycle_current_velocity_is_the_point_velocity_at_the_end_of_the_step():
+    # v = 1, omega = pi/2 held for dt = 1 from heading 0: heading pi/2 at the end, so the
+    # point (l = 0.1) moves at v h(pi/2) + l omega h_perp(pi/2) = (0, 1) + 0.1 (pi/2) (-1, 0).
+    uni = Unicycle(projection_distance=0.1)
+    state = uni.init(np.zeros((1, 1, 2)))
+    nxt, _ = uni.integrate(state, np.array([[[1.0, np.pi / 2]]]), 1.0)
+    np.testing.assert_allclose(uni.current_velocity(nxt)[0, 0], [-0.1 * np.pi / 2, 1.0], atol=1e-15)
 
 
 def test_init_rejects_bad_arrays():

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reformation.config.scenario import DENSE_CHECK_MAX_AGENTS
+from reformation.core.sizes import DENSE_CHECK_MAX_AGENTS
 from reformation.core.formation import formation_error
 from reformation.metrics import MetricContext, MetricFrame
 from reformation.sim import build_model, initial_state, step

@@ -28,7 +28,7 @@ functions convert. :func:`solve_orca_lp` first packs each agent's valid lines to
 invalid lines, and the bounds of LP1 ignore them.
 
 Neighbours (:func:`neighbors`) come from a dense distance matrix for small swarms and from a
-KD-tree (``scipy.spatial.cKDTree``) above ``KDTREE_MIN_AGENTS`` agents; both give the same
+KD-tree (``scipy.spatial.cKDTree``) above ``reformation.core.sizes.ORCA_TREE_MIN_AGENTS`` agents; both give the same
 neighbours in the same order. :func:`orca_step` is RVO2's ``doStep`` (current and preferred
 velocities apart); :class:`ORCALaw` uses the same kernels with the nominal velocity as both.
 """
@@ -41,11 +41,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reformation.config.registry import register
+from reformation.core import sizes
 from reformation.avoidance.base import AvoidanceLaw, LawContext, dense_perception
 from reformation.config.validation import number, one_of, optional
 
 __all__ = ["ORCALaw", "orca_lines", "linear_program2", "linear_program3", "solve_orca_lp", "neighbors",
-           "orca_velocity", "orca_step", "KDTREE_MIN_AGENTS"]
+           "orca_velocity", "orca_step"]
 
 # RVO2's RVO_EPSILON (float32, 1e-5), tightened for float64: lines whose directions have a
 # cross product at most this are treated as parallel.
@@ -53,7 +54,6 @@ _EPS = 1e-12
 
 # neighbors(method="auto") uses the KD-tree when an episode has more agents than this
 # (benchmarks/bench_orca.py measures the crossover; see docs/laws.md).
-KDTREE_MIN_AGENTS = 48
 
 
 def _det(a, b):
@@ -527,7 +527,7 @@ def _neighbor_lists(agent_pos, *, neighbor_distance, max_neighbors, method="auto
     if k <= 0:
         return np.zeros((B, N, 0), dtype=np.intp), np.zeros((B, N, 0), bool)
     if method == "auto":
-        method = "kdtree" if N > KDTREE_MIN_AGENTS else "dense"
+        method = "kdtree" if N > sizes.ORCA_TREE_MIN_AGENTS else "dense"
     if method == "dense":
         return _neighbors_dense(agent_pos, k, neighbor_distance)
     if method != "kdtree":
@@ -555,7 +555,7 @@ def neighbors(agent_pos, *, neighbor_distance, max_neighbors, method="auto"):
         ``scipy.spatial.cKDTree`` per batch element; candidates from the tree, decided and
         ordered by the same squared distances as the dense path, more candidates asked for
         where a tie reaches past the last one. ``auto``: ``kdtree`` for more than
-        ``KDTREE_MIN_AGENTS`` agents. The neighbours and their order are the same.
+        ``reformation.core.sizes.ORCA_TREE_MIN_AGENTS`` agents. The neighbours and their order are the same.
 
     Returns
     -------

@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reformation.core.sizes import DENSE_CHECK_MAX_AGENTS  # re-exported: older code imports it from here
 from reformation.config.registry import DYNAMICS, law_class, make_law, switch_law
 from reformation.config.validation import (
     InputError,
@@ -608,11 +609,6 @@ def _check_leader(s: Scenario) -> None:
             f"leader.tracking_gain * simulation.dt must be < 2 for a stable Euler step; got "
             f"{ld.tracking_gain} * {s.simulation.dt} (set simulation.allow_unstable = true to run it anyway)")
 
-
-#: Above this many agents the graph checks of :func:`reformation.topology.checks.check_formation`
-#: (reachability through networkx, the exact spectral bound through a dense eigenvalue solve)
-#: give way to sparse ones, and the run's analysis skips the dense resilience figures.
-DENSE_CHECK_MAX_AGENTS = 1000
 
 
 # --- files ---------------------------------------------------------------------------

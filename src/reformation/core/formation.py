@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reformation.core import sizes
 from reformation.core.geometry import norm2, sum_by_index
 
-DENSE_MAX_AGENTS = 32   # formation_velocity uses dense (B, N, N) weights up to this N
 
 __all__ = ["arcs_from_adjacency", "formation_velocity", "dense_consensus_velocity", "formation_error", "scatter_add",
            "ConsensusOperator", "consensus_operator", "admitted_consensus_velocity"]
@@ -45,7 +45,7 @@ def consensus_operator(arcs: np.ndarray, n: int) -> ConsensusOperator:
     counts = np.bincount(arcs[:, 0], minlength=n)
     if len(arcs) > 1 and not np.all(np.diff(arcs[:, 0] * n + arcs[:, 1]) > 0):
         raise ValueError("consensus_operator needs the arcs sorted row-major, each once")
-    dense = w.toarray() - np.diag(counts) if n <= DENSE_MAX_AGENTS else None
+    dense = w.toarray() - np.diag(counts) if n <= sizes.CONSENSUS_DENSE_MAX_AGENTS else None
     return ConsensusOperator(matrix=w, degree=counts.astype(float), indptr=np.r_[0, np.cumsum(counts)], dense=dense)
 
 
@@ -104,7 +104,7 @@ def formation_velocity(
     i, j = arcs[:, 0], arcs[:, 1]
     if received is None and operator is not None:
         return gain * _operator_velocity(shifted, arcs, arc_active, operator)
-    if received is None and n <= DENSE_MAX_AGENTS and np.unique(i * n + j).size == i.size:
+    if received is None and n <= sizes.CONSENSUS_DENSE_MAX_AGENTS and np.unique(i * n + j).size == i.size:
         # small formations (arcs without repeats): the real-time adjacency as dense
         # (B, N, N) weights, one matmul
         w = np.zeros((positions.shape[0], n, n))

@@ -22,20 +22,10 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from reformation.core.geometry import norm2
+from reformation.core.sizes import use_tree
 
 __all__ = ["Pairs", "pairs_within", "pairs_within_dense", "self_pairs_within", "self_pairs_within_dense",
            "nearest_distance", "nearest_distance_dense", "use_tree"]
-
-# A tree pays off once the dense pair count is this large (measured: benchmarks/bench_swarm.py).
-TREE_MIN_PAIRS = 20_000
-
-
-def use_tree(mode: str, n_a: int, n_b: int) -> bool:
-    """Whether ``mode`` (``"dense"``, ``"tree"`` or ``"auto"``) takes the tree for an
-    ``n_a x n_b`` search."""
-    if mode == "auto":
-        return n_a * n_b >= TREE_MIN_PAIRS
-    return mode == "tree"
 
 
 @dataclass(frozen=True)

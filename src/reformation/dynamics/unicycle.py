@@ -170,13 +170,15 @@ class Unicycle:
             rad, wrapped to ``(-pi, pi]``; default 0 rad (facing +x) for every agent.
         """
         positions = check_positions(positions)
-        return DynamicsState(positions=positions, headings=initial_headings(positions, headings))
+        return DynamicsState(positions=positions, headings=initial_headings(positions, headings),
+                             velocities=np.zeros_like(positions))
 
     def state_from_axle(self, axle: np.ndarray, headings: np.ndarray | None = None) -> DynamicsState:
         """The state of robots with their axles at ``axle`` ``(B, N, 2)``: ``p = a + l h(theta)``."""
         axle = check_positions(axle)
         theta = initial_headings(axle, headings)
-        return DynamicsState(positions=axle + self.projection_distance * _heading_vectors(theta), headings=theta)
+        return DynamicsState(positions=axle + self.projection_distance * _heading_vectors(theta), headings=theta,
+                             velocities=np.zeros_like(axle))
 
     def axle_positions(self, state: DynamicsState) -> np.ndarray:
         """The axle centres ``a = p - l h(theta)``, ``(B, N, 2)``."""
@@ -221,7 +223,9 @@ class Unicycle:
         Returns
         -------
         state : DynamicsState
-            ``p' = p + dt w``, ``theta' = wrap(theta + omega dt)``.
+            ``p' = p + dt w``, ``theta' = wrap(theta + omega dt)``, and ``velocities`` the point's
+            velocity at the end of the step, ``v h(theta') + l omega h^perp(theta')`` (the real
+            current velocity a law such as ORCA reads at the next step).
         applied_velocity : ndarray, shape (B, N, 2)
             ``w = (p' - p) / dt = sinc(phi/2) R(phi/2) (v h + l omega h^perp)`` with
             ``phi = omega dt``: the axle moving on its arc plus the point swinging round it.
@@ -231,11 +235,14 @@ class Unicycle:
         half = state.headings + 0.5 * phi
         applied = _rotate_scaled(v, self.projection_distance * w, half, _sinc(0.5 * phi))
         positions = state.positions + dt * applied
-        return DynamicsState(positions=positions, headings=wrap_angle(state.headings + phi)), applied
+        headings = wrap_angle(state.headings + phi)
+        now = _rotate_scaled(v, self.projection_distance * w, headings, 1.0)
+        return DynamicsState(positions=positions, headings=headings, velocities=now), applied
 
-    def current_velocity(self, state: DynamicsState) -> None:
-        """``None``: the state keeps no velocity (it is the commanded one)."""
-        return None
+    def current_velocity(self, state: DynamicsState) -> np.ndarray | None:
+        """The point's velocity ``(B, N, 2)`` at the end of the last step (zero at the start);
+        ``None`` for a state built without one."""
+        return state.velocities
 
 
 def _heading_vectors(theta: np.ndarray) -> np.ndarray:

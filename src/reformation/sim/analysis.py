@@ -18,7 +18,8 @@ import dataclasses
 
 import numpy as np
 
-from reformation.config.scenario import DENSE_CHECK_MAX_AGENTS, Scenario
+from reformation.config.scenario import Scenario
+from reformation.core.sizes import DENSE_CHECK_MAX_AGENTS
 from reformation.sim.model import build_model, initial_state
 from reformation.sim.rollout import rollout
 from reformation.sim.trajectory import TrajectoryRecorder

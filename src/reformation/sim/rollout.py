@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reformation.config.scenario import DENSE_CHECK_MAX_AGENTS
+from reformation.core.sizes import DENSE_CHECK_MAX_AGENTS
 from reformation.core.formation import formation_error
 from reformation.metrics import EpisodeTable, MetricContext, MetricFrame, Metrics
 from reformation.sim.model import Model

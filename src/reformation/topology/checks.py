@@ -8,7 +8,7 @@ adjacency, arcs within 1..N). What needs an algorithm is here, run once per mode
   into formation);
 * the explicit Euler step of eq. (2) is stable, ``gain * dt`` below the bound: exact (the
   spectral bound of the grounded Laplacian, :func:`reformation.topology.resilience.step_bound_spectral`)
-  up to :data:`~reformation.config.scenario.DENSE_CHECK_MAX_AGENTS` agents, Gershgorin's
+  up to :data:`~reformation.core.sizes.DENSE_CHECK_MAX_AGENTS` agents, Gershgorin's
   sufficient ``1 / max in-degree`` above, on the arc list (no ``N x N`` matrix). Refused
   unless ``simulation.allow_unstable``.
 
@@ -20,7 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from reformation.config.scenario import DENSE_CHECK_MAX_AGENTS, Scenario
+from reformation.config.scenario import Scenario
+from reformation.core.sizes import DENSE_CHECK_MAX_AGENTS
 from reformation.config.validation import InputError
 
 __all__ = ["check_formation"]
