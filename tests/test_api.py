@@ -159,3 +159,38 @@ def test_analyze_topology_reads_an_arc_j_to_i_as_j_sends_to_i():
     assert rf.analyze_topology(chain, root=3)["reaches_all"] is False
     A = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]])      # a_21 = a_32 = 1: the same graph
     assert rf.analyze_topology(A) == rf.analyze_topology(chain)
+
+
+def test_a_plugin_must_be_a_dataclass_and_built_ins_stay():
+    class NotADataclass:
+        pass
+
+    with pytest.raises(TypeError, match=r"avoidance law 'nodc' must be a dataclass"):
+        rf.register_law("nodc")(NotADataclass)
+    from reformation.avoidance import law_names
+
+    assert "nodc" not in law_names()
+    with pytest.raises(ValueError, match=r"avoidance law 'paper' is built in and cannot be unregistered"):
+        rf.unregister_law("paper")
+    with pytest.raises(KeyError):
+        rf.unregister_dynamics("no_such_model")
+
+
+def test_a_plugin_dynamics_gets_its_own_defaults_for_fields_left_unset():
+    import dataclasses as dc
+
+    from reformation.dynamics import SingleIntegrator
+
+    @rf.register_dynamics("slow_integrator")
+    @dc.dataclass(frozen=True)
+    class Slow(SingleIntegrator):
+        max_speed: float = 0.5          # [agents].max_speed is unset (None): this default applies
+
+    try:
+        model = build_model(rf.load_scenario("paper-linear", {"agents.dynamics": "slow_integrator"}))
+        assert model.dynamics == Slow(max_speed=0.5)
+        model = build_model(rf.load_scenario("paper-linear", {"agents.dynamics": "slow_integrator",
+                                                              "agents.max_speed": 0.3}))
+        assert model.dynamics.max_speed == 0.3
+    finally:
+        rf.unregister_dynamics("slow_integrator")

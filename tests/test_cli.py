@@ -1,6 +1,7 @@
 """The command line: outputs, the resolved scenario, exit codes and one-line errors."""
 
 import json
+import os
 import subprocess
 import sys
 
@@ -162,3 +163,28 @@ def test_written_files_get_the_usual_mode(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert (tmp_path / "x.json").stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+def test_plugin_modules_are_imported_before_the_command(tmp_path):
+    # a user's module that registers a law; the run names it with --law
+    (tmp_path / "my_laws.py").write_text(
+        "from dataclasses import dataclass\n"
+        "import numpy as np\n"
+        "import reformation as rf\n"
+        "from reformation.avoidance.base import AvoidanceLaw\n"
+        "@rf.register_law('still')\n"
+        "@dataclass(frozen=True)\n"
+        "class Still(AvoidanceLaw):\n"
+        "    def __call__(self, agent_pos, nominal_vel, perception):\n"
+        "        return np.zeros_like(agent_pos)\n")
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.run([sys.executable, "-m", "reformation.cli", "--plugin", "my_laws", "run", "paper-linear",
+                           "--law", "still", "--set", "simulation.duration=1.0", "--no-figures",
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True, env=env)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads((tmp_path / "out" / "metrics.json").read_text())["law"] == "still"
+    proc = subprocess.run([sys.executable, "-m", "reformation.cli", "--plugin", "no_such_module", "scenarios"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("reformation: error: --plugin must name an importable module; got 'no_such_module'")
+    assert proc.stderr.count("\n") == 1

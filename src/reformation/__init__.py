@@ -7,7 +7,8 @@ The curated API, ``import reformation as rf``:
   ``analysis`` that ``reformation run`` prints (predicted resilience, step bounds, intruders);
 * :func:`simulate_episodes`: randomised episodes of a scenario in one batch;
 * :func:`analyze_topology`: Theorem 2 for a scenario or a graph;
-* :func:`register_law`, :func:`register_metric`, :func:`register_dynamics`: plug-ins;
+* :func:`register_law`, :func:`register_metric`, :func:`register_dynamics`: plug-ins
+  (``docs/extending.md``), and their ``unregister_*``;
 * :class:`Trajectory`: the recorded run, ``save`` / ``load``;
 * :class:`InputError`: every error about bad input.
 
@@ -23,10 +24,11 @@ Examples
 """
 
 from reformation.avoidance import register as register_law
+from reformation.avoidance import unregister as unregister_law
 from reformation.config.scenario import Scenario, load_scenario
 from reformation.config.validation import InputError
-from reformation.dynamics import register_dynamics
-from reformation.metrics import register_metric
+from reformation.dynamics import register_dynamics, unregister_dynamics
+from reformation.metrics import register_metric, unregister_metric
 from reformation.sim import SimulationResult, Trajectory, build_model, simulate
 from reformation.studies.episodes import Randomization, simulate_episodes
 from reformation.topology.report import analyze_topology
@@ -35,6 +37,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "load_scenario", "simulate", "simulate_episodes", "analyze_topology", "register_law", "register_metric",
-    "register_dynamics", "Trajectory", "Scenario", "SimulationResult", "Randomization", "InputError",
+    "register_dynamics", "unregister_law", "unregister_metric", "unregister_dynamics", "Trajectory", "Scenario", "SimulationResult", "Randomization", "InputError",
     "build_model", "__version__",
 ]

@@ -22,9 +22,9 @@ Register a new law with :func:`register`; every registered law must pass
 
 from __future__ import annotations
 
-from reformation.config.registry import law_class, law_names, make_law, register, switch_law
+from reformation.config.registry import law_class, law_names, make_law, register, switch_law, unregister
 
-__all__ = ["register", "law_names", "law_class", "make_law", "switch_law", "apply_law"]
+__all__ = ["register", "unregister", "law_names", "law_class", "make_law", "switch_law", "apply_law"]
 
 
 def apply_law(law, agent_pos, nominal_vel, perception, context=None):

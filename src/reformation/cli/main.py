@@ -183,11 +183,24 @@ def _cmd_audit(args) -> int:
     return 0
 
 
+def _load_plugins(modules: list[str]) -> None:
+    import importlib
+
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:
+            raise InputError(f"--plugin must name an importable module; got {name!r} ({exc})") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     from reformation import __version__
 
     p = argparse.ArgumentParser(prog="reformation", description="Formation control with moving-obstacle avoidance and topology recovery.")
     p.add_argument("--version", action="version", version=f"reformation {__version__}")
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE",
+                   help="import MODULE first (repeatable): a module that registers laws, metrics or dynamics "
+                        "(docs/extending.md)")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="simulate scenarios; write metrics, trajectory, resolved scenario and figures")
     r.add_argument("scenario", nargs="+", help="built-in name (see `reformation scenarios`) or TOML path")
@@ -233,6 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _load_plugins(args.plugin)
         return args.func(args)
     except InputError as exc:
         print(f"reformation: error: {exc}", file=sys.stderr)

@@ -28,7 +28,8 @@ import threading
 
 from reformation.config.validation import InputError, build, suggest
 
-__all__ = ["DYNAMICS", "LAWS", "Registry", "law_class", "law_names", "make_law", "register", "switch_law"]
+__all__ = ["DYNAMICS", "LAWS", "Registry", "law_class", "law_names", "make_law", "register", "switch_law",
+           "unregister"]
 
 
 class Registry:
@@ -69,6 +70,9 @@ class Registry:
             raise ValueError(f"{self.kind} name must be a non-empty string; got {name!r}")
         if isinstance(target, str) and ":" not in target:
             raise ValueError(f"{self.kind} '{name}': entry point must be 'module:Attribute'; got {target!r}")
+        if not isinstance(target, str) and not (isinstance(target, type) and dataclasses.is_dataclass(target)):
+            raise TypeError(f"{self.kind} '{name}' must be a dataclass (its fields are its parameters); "
+                            f"got {target!r}")
         with self._lock:
             old = self._entries.get(name)
             if old is not None and not (isinstance(old, str) and not isinstance(target, str)
@@ -177,6 +181,11 @@ DYNAMICS = Registry("dynamics", "agents.dynamics", {
 def register(name: str):
     """Class decorator registering an avoidance law as ``name`` (sets ``cls.name``)."""
     return LAWS.register(name)
+
+
+def unregister(name: str) -> None:
+    """Remove the avoidance law registered as ``name`` (not a built-in)."""
+    LAWS.unregister(name)
 
 
 def law_names() -> list[str]:

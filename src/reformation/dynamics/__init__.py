@@ -24,11 +24,11 @@ from __future__ import annotations
 
 from reformation.dynamics.base import (
     Dynamics, DynamicsState, check_step, dynamics_class, dynamics_names, make_dynamics, register_dynamics,
-    saturate_norm, wrap_angle,
+    saturate_norm, unregister_dynamics, wrap_angle,
 )
 from reformation.dynamics.double_integrator import DoubleIntegrator
 from reformation.dynamics.single_integrator import SingleIntegrator
 from reformation.dynamics.unicycle import GRITSBOT, Unicycle
 
-__all__ = ["Dynamics", "DynamicsState", "make_dynamics", "register_dynamics", "dynamics_names", "dynamics_class",
+__all__ = ["Dynamics", "DynamicsState", "make_dynamics", "register_dynamics", "unregister_dynamics", "dynamics_names", "dynamics_class",
            "check_step", "wrap_angle", "saturate_norm", "SingleIntegrator", "Unicycle", "DoubleIntegrator", "GRITSBOT"]

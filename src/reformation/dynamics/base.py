@@ -156,6 +156,11 @@ def register_dynamics(name: str):
     return DYNAMICS.register(name)
 
 
+def unregister_dynamics(name: str) -> None:
+    """Remove the model registered as ``name`` (not a built-in)."""
+    DYNAMICS.unregister(name)
+
+
 def dynamics_names() -> list[str]:
     """The registered model names, sorted."""
     return sorted(DYNAMICS.names())

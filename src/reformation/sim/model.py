@@ -7,12 +7,14 @@ operators once; the step only reads them.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from reformation.avoidance.base import AvoidanceLaw, LawContext
 from reformation.config.scenario import Scenario, validate
+from reformation.config.validation import build
 from reformation.core import sensing as sensing_mod
 from reformation.core.communication import CommState, init_comm
 from reformation.core.formation import ConsensusOperator, consensus_operator
@@ -83,12 +85,13 @@ def _leader_track(s: Scenario, batch: int) -> Tracks:
 
 
 def _dynamics(agents) -> Dynamics:
-    """The model named by ``agents.dynamics``, its parameters read from the ``[agents]`` fields
-    of the same names (so a dynamics registered from outside takes its own fields too)."""
-    import dataclasses
-
+    """The model named by ``agents.dynamics``, built from the ``[agents]`` fields of the same
+    names as its parameters (so a dynamics registered from outside takes its own fields too);
+    a field left unset gives the model's own default, and the model's field rules apply."""
     cls = dynamics_class(agents.dynamics)
-    return cls(**{f.name: getattr(agents, f.name) for f in dataclasses.fields(cls) if hasattr(agents, f.name)})
+    given = {f.name: getattr(agents, f.name) for f in dataclasses.fields(cls)
+             if f.init and getattr(agents, f.name, None) is not None}
+    return build(cls, given, "agents", context=f" for dynamics '{agents.dynamics}'")
 
 
 def law_context(s: Scenario) -> LawContext:
