@@ -194,3 +194,19 @@ def test_a_plugin_dynamics_gets_its_own_defaults_for_fields_left_unset():
         assert model.dynamics.max_speed == 0.3
     finally:
         rf.unregister_dynamics("slow_integrator")
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    ({"agents.dynamics": "double_integrator", "agents.preset": "gritsbot"},
+     "agents.preset 'gritsbot' sets max_speed, max_turn_rate, projection_distance, parameters that dynamics "
+     "'double_integrator' does not have (a unicycle preset); got agents.dynamics = 'double_integrator'"),
+    ({"agents.max_turn_rate": 1.0},
+     "agents.max_turn_rate is not a parameter of dynamics 'single_integrator' (its parameters: none); got 1.0"),
+    ({"agents.dynamics": "unicycle", "agents.max_acceleration": 2.0},
+     "agents.max_acceleration is not a parameter of dynamics 'unicycle' (its parameters: max_speed, max_turn_rate, "
+     "projection_distance); got 2.0"),
+])
+def test_a_dynamics_field_the_model_does_not_have_is_refused(overrides, message):
+    with pytest.raises(rf.InputError) as info:
+        build_model(rf.load_scenario("paper-linear", overrides))
+    assert str(info.value) == message

@@ -50,8 +50,9 @@ class LawContext:
     detection_radius : float
         ``sensing.detection_radius``, m.
     velocity : ndarray, shape (B, N, 2), optional
-        The agents' current velocity where the dynamics has one in its state (double
-        integrator); ``None`` for single integrators and unicycles, whose velocity is what
+        The agents' current velocity where the dynamics keeps one in its state (the double
+        integrator's velocity, the unicycle's controlled-point velocity at the end of the
+        last step); ``None`` for single integrators, whose velocity is what
         they are commanded.
     """
 

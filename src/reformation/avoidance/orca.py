@@ -28,9 +28,11 @@ functions convert. :func:`solve_orca_lp` first packs each agent's valid lines to
 invalid lines, and the bounds of LP1 ignore them.
 
 Neighbours (:func:`neighbors`) come from a dense distance matrix for small swarms and from a
-KD-tree (``scipy.spatial.cKDTree``) above ``reformation.core.sizes.ORCA_TREE_MIN_AGENTS`` agents; both give the same
-neighbours in the same order. :func:`orca_step` is RVO2's ``doStep`` (current and preferred
-velocities apart); :class:`ORCALaw` uses the same kernels with the nominal velocity as both.
+KD-tree (``scipy.spatial.cKDTree``) above ``reformation.core.sizes.ORCA_TREE_MIN_AGENTS``
+agents; both give the same neighbours in the same order. :func:`orca_step` is RVO2's ``doStep``
+(current and preferred velocities apart); :class:`ORCALaw` uses the same kernels, the current
+velocity from its :class:`~reformation.avoidance.base.LawContext` where the dynamics keeps one,
+else the nominal velocity as both.
 """
 
 from __future__ import annotations
@@ -757,11 +759,11 @@ class ORCALaw(AvoidanceLaw):
     Notes
     -----
     The law is stateless. RVO2's "current velocity" is the agents' real velocity where the
-    dynamics has one in its state (``context.velocity``, the double integrator), both for the
-    agent itself and for its neighbours; otherwise (single integrator, unicycle: the velocity
-    is what is commanded) it is the nominal velocity, so reciprocity assumes the neighbours
-    move at their nominal velocities. The LP always optimises toward the nominal velocity. :func:`orca_step` is RVO2's stateful step (lines from the
-    current velocities, the LP toward the preferred ones) on the same kernels. Obstacles are
+    dynamics keeps one (``context.velocity``: the double integrator's, the unicycle's point
+    velocity), both for the agent itself and for its neighbours; for the single integrator,
+    whose velocity is what is commanded, it is the nominal velocity, so reciprocity assumes the
+    neighbours move at their nominal velocities. The LP always optimises toward the nominal
+    velocity. :func:`orca_step` is RVO2's stateful step (lines from the current velocities, the LP toward the preferred ones) on the same kernels. Obstacles are
     discs of ``obstacle_radius`` moving at their perceived velocities. All lines, obstacle
     lines included, are soft in the 3-D LP. Neighbours: :func:`neighbors` (``auto``).
 

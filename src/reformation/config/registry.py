@@ -45,10 +45,15 @@ class Registry:
         Built-in entries ``{name: "module:Attribute"}``, loaded on first lookup.
     set_name : bool
         Set ``cls.name = name`` on each class when it is registered or loaded.
+    dataclasses_only : bool
+        Refuse (``TypeError``) a class that is not a dataclass: entries whose fields are
+        their parameters, as laws and dynamics models are.
     """
 
-    def __init__(self, kind: str, field: str, entry_points: dict | None = None, *, set_name: bool = False):
+    def __init__(self, kind: str, field: str, entry_points: dict | None = None, *, set_name: bool = False,
+                 dataclasses_only: bool = False):
         self.kind = kind
+        self.dataclasses_only = dataclasses_only
         self.field = field
         self.set_name = set_name
         self._entries: dict[str, type | str] = {}
@@ -70,14 +75,15 @@ class Registry:
             raise ValueError(f"{self.kind} name must be a non-empty string; got {name!r}")
         if isinstance(target, str) and ":" not in target:
             raise ValueError(f"{self.kind} '{name}': entry point must be 'module:Attribute'; got {target!r}")
-        if not isinstance(target, str) and not (isinstance(target, type) and dataclasses.is_dataclass(target)):
-            raise TypeError(f"{self.kind} '{name}' must be a dataclass (its fields are its parameters); "
-                            f"got {target!r}")
         with self._lock:
             old = self._entries.get(name)
             if old is not None and not (isinstance(old, str) and not isinstance(target, str)
                                         and old == _spec_of(target)):
                 raise ValueError(f"{self.kind} '{name}' is already registered")
+            if self.dataclasses_only and not isinstance(target, str) and not (
+                    isinstance(target, type) and dataclasses.is_dataclass(target)):
+                raise TypeError(f"{self.kind} '{name}' must be a dataclass (its fields are its parameters); "
+                                f"got {target!r}")
             if not isinstance(target, str) and self.set_name:
                 target.name = name
             self._entries[name] = target
@@ -166,13 +172,13 @@ LAWS = Registry("avoidance law", "avoidance.law", {
     "apf": "reformation.avoidance.apf:PotentialFieldLaw",
     "cbf": "reformation.avoidance.cbf:BarrierLaw",
     "orca": "reformation.avoidance.orca:ORCALaw",
-}, set_name=True)
+}, set_name=True, dataclasses_only=True)
 
 DYNAMICS = Registry("dynamics", "agents.dynamics", {
     "single_integrator": "reformation.dynamics.single_integrator:SingleIntegrator",
     "unicycle": "reformation.dynamics.unicycle:Unicycle",
     "double_integrator": "reformation.dynamics.double_integrator:DoubleIntegrator",
-}, set_name=True)
+}, set_name=True, dataclasses_only=True)
 
 
 # --- avoidance laws (re-exported by reformation.avoidance) ------------------------------------

@@ -205,8 +205,9 @@ PRESETS = {
     "gritsbot": {"max_speed": 0.2, "max_turn_rate": 2 * (0.016 / 0.11) * (0.2 / 0.016), "projection_distance": 0.05},
 }
 
-# [agents] fields that default to a preset's value, else to these.
-_DYNAMICS_DEFAULTS = {"projection_distance": 0.05, "max_speed": None, "max_turn_rate": None,
+#: The [agents] fields that are parameters of a dynamics model, with the defaults they take
+#: when neither the file nor its preset gives them; a model reads those of its own.
+DYNAMICS_FIELD_DEFAULTS = _DYNAMICS_DEFAULTS = {"projection_distance": 0.05, "max_speed": None, "max_turn_rate": None,
                       "max_acceleration": None, "velocity_gain": 5.0}
 
 

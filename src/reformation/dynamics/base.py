@@ -14,7 +14,7 @@ array               shape           meaning
 ==================  ==============  ==========================================================
 positions           (B, N, 2)       the controlled points, m
 headings            (B, N)          heading theta, rad in (-pi, pi] (unicycle only)
-velocities          (B, N, 2)       state velocity, m/s (double integrator only)
+velocities          (B, N, 2)       velocity, m/s (double integrator: the state; unicycle: the point's, end of step)
 desired_velocity    (B, N, 2)       the velocity the controller asks of the point, m/s
 command             (B, N, 2)       the model's input: a velocity (single integrator),
                                     (v, omega) (unicycle), an acceleration (double integrator)
@@ -55,7 +55,8 @@ class DynamicsState:
     headings : ndarray, shape (B, N), optional
         Headings theta in (-pi, pi], rad; unicycle only, else ``None``.
     velocities : ndarray, shape (B, N, 2), optional
-        State velocity, m/s; double integrator only, else ``None``.
+        Velocity of the controlled point, m/s: the double integrator's state velocity, the
+        unicycle's point velocity at the end of the last step; ``None`` for the single integrator.
     """
 
     positions: np.ndarray

@@ -144,7 +144,8 @@ class Unicycle:
     Notes
     -----
     The state keeps the controlled point ``positions`` ``(B, N, 2)`` and the ``headings``
-    ``(B, N)``; ``velocities`` is ``None``. :meth:`init` takes the controlled points; use
+    ``(B, N)``, and ``velocities`` ``(B, N, 2)``, the point's velocity at the end of the last
+    step (zero at the start; what ORCA reads as the current velocity). :meth:`init` takes the controlled points; use
     :meth:`state_from_axle` to start from axle positions (Robotarium's poses).
     """
 

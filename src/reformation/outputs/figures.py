@@ -1,7 +1,9 @@
 """Figures of one run, from its trajectory arrays (batch element 0).
 
 * ``snapshots.png``: before, during and after the encounter, links of A drawn solid when
-  up and dashed red when broken (as Fig. 5(a)-(c));
+  up and dashed red when broken (as Fig. 5(a)-(c)); where the trajectory has ``headings``
+  (a unicycle), each agent's heading as an arrow ending at its controlled point, its shaft
+  along the robot body toward the axle;
 * ``formation_error.png``: max and RMS formation error against time (Fig. 5(d));
 * ``links.png``: link-status timeline, one row per link of A; the maximum outage the
   graph tolerates (its resilience), when given, is marked where it was exceeded;
@@ -21,6 +23,9 @@ from reformation.core.links import links_down
 # Above this many agents (links) the figures drop per-agent labels (per-link rows) and draw
 # lines as collections, so a swarm's figures take seconds, not minutes.
 LABEL_MAX = 40
+# Length of a heading arrow, as a fraction of the larger axis span of the snapshot panels
+# (the figure does not know the robot's projection distance l).
+HEADING_ARROW = 0.04
 
 __all__ = ["save_figures", "encounter_times"]
 
@@ -76,6 +81,7 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     leader = int(traj["leader"])
     n = pos.shape[1]
     link_up = ~links_down(up, link_of_arc, len(pairs))
+    headings = traj["headings"][:, 0] if "headings" in traj else None
     written = []
 
     # snapshots
@@ -97,6 +103,8 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
         ax.add_collection(LineCollection(segments[~link_up[k]], color="tab:red", lw=lw, ls="--"))
         colors = np.where(np.arange(n) == leader, "tab:green", "tab:blue")
         ax.scatter(pos[k, :, 0], pos[k, :, 1], c=colors, zorder=3, s=40 if small else max(1.0, 4000 / n))
+        if headings is not None:
+            _draw_headings(ax, pos[k], headings[k], HEADING_ARROW * float(np.max(hi - lo)), small)
         if small:
             for a in range(n):
                 ax.annotate(str(a + 1), pos[k, a], textcoords="offset points", xytext=(4, 4), fontsize=9)
@@ -179,6 +187,15 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     fig.tight_layout()
     written.append(_save(fig, out_dir / "clearance.png", plt))
     return written
+
+
+def _draw_headings(ax, points: np.ndarray, theta: np.ndarray, length: float, small: bool):
+    """One ``quiver`` of the headings ``theta`` ``(N,)`` at ``points`` ``(N, 2)``: arrows of
+    ``length`` (data units) along ``(cos theta, sin theta)`` with the tip at each point, the
+    shaft lying on the robot body behind it. Returns the ``Quiver``."""
+    return ax.quiver(points[:, 0], points[:, 1], length * np.cos(theta), length * np.sin(theta),
+                     angles="xy", scale_units="xy", scale=1, pivot="tip", color="0.15", zorder=4,
+                     width=0.006 if small else 0.002, headwidth=3, headlength=4, headaxislength=3.5)
 
 
 def _save(fig, path: Path, plt) -> Path:

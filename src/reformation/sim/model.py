@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from reformation.avoidance.base import AvoidanceLaw, LawContext
-from reformation.config.scenario import Scenario, validate
-from reformation.config.validation import build
+from reformation.config.scenario import DYNAMICS_FIELD_DEFAULTS, PRESETS, Scenario, validate
+from reformation.config.validation import InputError, build
 from reformation.core import sensing as sensing_mod
 from reformation.core.communication import CommState, init_comm
 from reformation.core.formation import ConsensusOperator, consensus_operator
@@ -87,10 +87,21 @@ def _leader_track(s: Scenario, batch: int) -> Tracks:
 def _dynamics(agents) -> Dynamics:
     """The model named by ``agents.dynamics``, built from the ``[agents]`` fields of the same
     names as its parameters (so a dynamics registered from outside takes its own fields too);
-    a field left unset gives the model's own default, and the model's field rules apply."""
+    a field left unset gives the model's own default, and the model's field rules apply. A
+    dynamics field set for a model that does not have it (``max_turn_rate`` on a double
+    integrator, the GRITSbot preset on anything but a unicycle) is an error, not ignored."""
     cls = dynamics_class(agents.dynamics)
-    given = {f.name: getattr(agents, f.name) for f in dataclasses.fields(cls)
-             if f.init and getattr(agents, f.name, None) is not None}
+    own = {f.name for f in dataclasses.fields(cls) if f.init}
+    if agents.preset is not None and not set(PRESETS[agents.preset]) <= own:
+        raise InputError(f"agents.preset '{agents.preset}' sets {', '.join(sorted(PRESETS[agents.preset]))}, "
+                         f"parameters that dynamics '{agents.dynamics}' does not have (a unicycle preset); "
+                         f"got agents.dynamics = '{agents.dynamics}'")
+    for name, default in DYNAMICS_FIELD_DEFAULTS.items():
+        value = getattr(agents, name)
+        if name not in own and value != default:
+            raise InputError(f"agents.{name} is not a parameter of dynamics '{agents.dynamics}' "
+                             f"(its parameters: {', '.join(sorted(own)) or 'none'}); got {value}")
+    given = {name: getattr(agents, name) for name in own if getattr(agents, name, None) is not None}
     return build(cls, given, "agents", context=f" for dynamics '{agents.dynamics}'")
 
 

@@ -20,8 +20,8 @@ key                 shape          meaning
 ``link_pairs``      (L, 2)         the links, ``i < j``, 0-based
 ``link_of_arc``     (E,)           the link of each arc
 ``headings``        (T, B, N)      rad, only where the dynamics has headings (unicycle)
-``velocities``      (T, B, N, 2)   m/s, only where the dynamics has a velocity state
-                                   (double integrator)
+``velocities``      (T, B, N, 2)   m/s, only where the dynamics keeps a velocity
+                                   (double integrator, unicycle)
 ==================  =============  ==========================================================
 
 A file without ``schema_version`` was written before the schema had a number; its arrays
