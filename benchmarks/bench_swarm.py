@@ -33,10 +33,11 @@ DENSE_MAX_PAIRS = 5_000_000        # the dense reference is run while N x M and 
 
 def _accumulator(model, B, N):
     s = model.scenario
+    law_radius = model.law.protection_radius          # None: the law has none (as sim/rollout.py reads it)
     return MetricsAccumulator(
         batch=B, n_agents=N, arcs=model.arcs, adjacency=None, link_of_arc=model.link_of_arc,
         n_links=len(model.link_pairs), dt=model.dt, obstacle_radius=[o.collision_radius for o in s.obstacles],
-        agent_radius=s.agents.collision_radius, protection_radius=getattr(model.law, "protection_radius", s.sensing.detection_radius),
+        agent_radius=s.agents.collision_radius, protection_radius=s.sensing.detection_radius if law_radius is None else law_radius,
         settle_tolerance=s.metrics.settle_tolerance, restore_tolerance=s.metrics.restore_tolerance,
         search=s.simulation.neighbor_search)
 

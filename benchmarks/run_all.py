@@ -7,6 +7,7 @@ from datetime import date
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_config  # noqa: E402
 import bench_episodes  # noqa: E402
 import bench_law  # noqa: E402
 import bench_orca  # noqa: E402
@@ -43,6 +44,10 @@ def main() -> None:
         "`orca_step` beside `pyrvo` (the PyPI binding of the RVO2 C++ library, one thread) "
         "driven from Python and its `do_step` alone, same states, same process.\n",
         bench_orca.run(),
+        "## Scenario set-up: load, overrides, validation, model build\n",
+        "`benchmarks/bench_config.py`: `lattice_swarm(N, N / 100)` through `with_overrides`, `validate` "
+        "and `build_model`, median of 3 (the engine redesign's target: under 1 s together at N = 100,000).\n",
+        bench_config.run(),
     ]
     out = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
     text = "\n".join(parts)

@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -67,7 +68,7 @@ def test_set_and_law_options(tmp_path):
     (["swarm", "--agents", "1", "--obstacles", "3"], "--agents must be an integer >= 2; got 1"),
     (["swarm", "--agents", "20", "--obstacles", "3", "--seed", "-1"], "--seed must be an integer >= 0; got -1"),
     (["swarm", "--agents", "20", "--obstacles", "-1"], "--obstacles must be an integer >= 0; got -1"),
-    (["swarm", "--agents", "20", "--obstacles", "2", "--duration", "0"], "--duration must be > 0 s; got 0.0"),
+    (["swarm", "--agents", "20", "--obstacles", "2", "--duration", "0"], "--duration must be a finite number > 0 s; got 0.0"),
     (["swarm", "--agents", "20", "--obstacles", "2", "--set", "topology.comm_range=0"], "topology.comm_range must be > 0"),
     (["topology", "paper-linear", "--root", "9"], "root must be an agent number between 1 and 5"),
 ])
@@ -188,3 +189,145 @@ def test_plugin_modules_are_imported_before_the_command(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.startswith("reformation: error: --plugin must name an importable module; got 'no_such_module'")
     assert proc.stderr.count("\n") == 1
+
+
+# --- issue 14: what a new user hit ------------------------------------------------------------
+
+def test_run_summary_shows_agent_contacts(tmp_path, capsys):
+    # paper-linear: agents 1 and 3 come within 0.042 m at t = 0.2 s (metrics.json had it, the summary did not)
+    assert main(["run", "paper-linear", "--set", "simulation.duration=1.0", "--no-figures", "--out", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"\n  collisions \(obstacle / agent\) +0 / 1\n", out), out
+    assert re.search(r"\n  min agent separation \[m\] +0\.042\n", out), out
+
+
+def test_run_takes_law_parameters_as_compare_does(tmp_path):
+    out = tmp_path / "o"
+    assert main(["run", "paper-linear", "--law", "orca:time_horizon=3", "--set", "simulation.duration=1.0",
+                 "--no-figures", "--out", str(out)]) == 0
+    assert json.loads((out / "metrics.json").read_text())["law"] == "orca"
+    from reformation.config.scenario import load_scenario
+    assert load_scenario(out / "scenario.toml").avoidance.params["time_horizon"] == 3
+
+
+def test_law_names_are_suggested_whatever_their_case():
+    for args in (["run", "paper-linear", "--law=APF"], ["swarm", "--agents", "9", "--obstacles", "1", "--law", "Orca"],
+                 ["compare", "paper", "--laws", "paper,NONE"], ["audit", "--laws", "CORRECTED"]):
+        code, _, err = run_cli(*args)
+        assert code == 2 and err.count("\n") == 1, err
+        assert "did you mean" in err and ("'apf'" in err or "'orca'" in err or "'none'" in err or "'corrected'" in err)
+
+
+def test_an_empty_law_list_is_refused():
+    for command in (["compare", "paper"], ["audit"]):
+        code, _, err = run_cli(*command, "--laws", "")
+        assert (code, err) == (2, "reformation: error: --laws must name at least one law; got ''\n")
+
+
+def test_one_law_syntax_for_every_command():
+    # a law's parameters follow it, commas and all: this is one law, not two
+    code, out, err = run_cli("audit", "--laws", "paper:cross_sign=textbook,gain=0.4", "--samples", "200", "--json")
+    assert code == 0, err
+    rows = json.loads(out)
+    assert len(rows) == 1 and "textbook" in rows[0]["law"] and "0.4" in rows[0]["law"]
+
+
+def test_every_option_has_help_and_law_options_list_the_laws():
+    import argparse
+
+    from reformation.avoidance import law_names
+    from reformation.cli.main import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, p in sub.choices.items():
+        for action in p._actions:
+            assert action.help, f"reformation {name} {action.option_strings or action.dest} has no help"
+            if "--law" in action.option_strings or "--laws" in action.option_strings:
+                assert all(law in action.help for law in law_names()), (name, action.help)
+
+
+def test_swarm_episodes_differ_and_are_summed_up(tmp_path, capsys):
+    out = tmp_path / "w"
+    assert main(["swarm", "--agents", "20", "--obstacles", "4", "--duration", "2", "--episodes", "3", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    summary = json.loads((out / "metrics.json").read_text())
+    clearances = [m["min_clearance"] for m in summary["episode_metrics"]]
+    assert len(set(clearances)) == 3                         # randomised by default: three different episodes
+    assert summary["randomization"]["obstacle_position_std"] == 0.2
+    assert "tolerated: None" not in text and "None" not in text
+    assert "mean ± std over 3 episodes" in text
+    assert re.search(r"min clearance \[m\] +[0-9.]+ ± [0-9.]+", text)
+    assert text.count("== lattice-swarm-20x4 episode") == 3
+
+
+def test_swarm_says_when_its_episodes_are_identical(tmp_path, capsys):
+    assert main(["swarm", "--agents", "9", "--obstacles", "2", "--duration", "0.5", "--episodes", "7",
+                 "--obstacle-position-std", "0", "--out", str(tmp_path / "w")]) == 0
+    text = capsys.readouterr().out
+    assert "the 7 episodes are identical" in text
+    assert "episode 0 ==" not in text                        # above 5 episodes: the aggregate only
+
+
+def test_swarm_scenario_file_is_one_row_per_point(tmp_path):
+    from reformation.config.scenario import load_scenario
+    from reformation.studies.swarm import lattice_swarm
+
+    out = tmp_path / "w"
+    assert main(["swarm", "--agents", "100", "--obstacles", "3", "--duration", "0.5", "--out", str(out)]) == 0
+    text = (out / "scenario.toml").read_text()
+    s = lattice_swarm(100, 3, duration=0.5)
+    # positions and offsets: a row per agent; arcs: a row per arc; about a hundred lines besides
+    assert len(text.splitlines()) < 2 * 100 + len(s.formation.arcs) + 120
+    assert "    [2.0, 0.0],\n" in text
+    assert load_scenario(out / "scenario.toml") == s
+
+
+def test_resolved_scenarios_round_trip_in_the_compact_layout():
+    import tomllib
+
+    from reformation.config.scenario import builtin_names, load_scenario, parse_scenario
+    from reformation.outputs.save import scenario_toml
+
+    for name in builtin_names():
+        s = load_scenario(name)
+        text = scenario_toml(s)
+        assert parse_scenario(tomllib.loads(text)) == s
+        assert len(text.splitlines()) < 120, name
+
+
+def test_audit_prints_the_three_shares_and_a_closed_loop_table():
+    code, out, err = run_cli("audit", "--samples", "1000", "--laws", "paper,none", "--closed-loop", "5")
+    assert code == 0, err
+    shares = {}
+    for line in out.splitlines():
+        m = re.match(r"  (\S+) +([0-9.]+)% increase +([0-9.]+)% decrease +([0-9.]+)% unchanged$", line)
+        if m:
+            shares[m[1]] = [float(x) for x in m.groups()[1:]]
+    assert set(shares) == {"paper", "none"}
+    assert shares["none"] == [0.0, 0.0, 100.0]
+    assert all(abs(sum(v) - 100.0) < 0.02 for v in shares.values())
+    assert "share_collided" not in out and "mean_min_clearance" not in out     # no key=value dump
+    header = next(line for line in out.splitlines() if line.lstrip().startswith("law") and "collided" in line)
+    assert "min clearance" in header
+
+
+def test_python_dash_m_reformation():
+    proc = subprocess.run([sys.executable, "-m", "reformation", "--version"], capture_output=True, text=True)
+    assert proc.returncode == 0 and proc.stdout.startswith("reformation ")
+
+
+def test_counts_are_singular_when_one(tmp_path, capsys):
+    assert main(["compare", "paper", "--laws", "none", "--seeds", "1", "--set", "simulation.duration=0.5"]) == 0
+    assert "# compare paper: 1 law, 1 seed (base seed 0)" in capsys.readouterr().out
+    assert main(["audit", "--samples", "1", "--laws", "none"]) == 0
+    assert "(1 sample," in capsys.readouterr().out
+
+
+def test_topology_report_counts_in_the_singular_where_one():
+    proc = subprocess.run([sys.executable, "-m", "reformation.cli", "topology", "paper-broken"],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "weakest cut           : 1 arc 5->3 cut off agents [1, 2, 3, 4]" in proc.stdout
+    assert "1 arc-disjoint spanning arborescence from agent 5" in proc.stdout
+    assert "(after any 0 arc deletions every agent" in proc.stdout

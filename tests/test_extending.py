@@ -139,7 +139,8 @@ def test_keep_out_runs_in_a_scenario(keep_out):
 @pytest.mark.parametrize("overrides, message", [
     ({"avoidance.radius": -1}, "avoidance.radius must be > 0; got -1"),
     ({"avoidance.gain": "big"}, "avoidance.gain must be a finite number; got 'big'"),
-    ({"avoidance.raduis": 1.0}, "unknown key 'avoidance.raduis' for law 'keep_out'; did you mean 'radius'?"),
+    ({"avoidance.raduis": 1.0}, ("unknown key 'avoidance.raduis' in override 'avoidance.raduis' "
+                                 "for law 'keep_out'; did you mean 'radius'?")),
 ])
 def test_keep_out_bad_parameter_is_one_line_input_error(keep_out, overrides, message):
     with pytest.raises(rf.InputError) as info:

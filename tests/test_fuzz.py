@@ -77,10 +77,15 @@ def valid_scenarios(draw):
         if i != j and i != leader:
             A[i, j] = 1
     dmax = max(A.sum(axis=1).max(), 1)
+    receiver, sender = np.nonzero(A)            # R_c at least the longest desired link of A
+    slots = np.asarray(offsets, float)
+    longest = float(np.linalg.norm(slots[receiver] - slots[sender], axis=1).max(initial=0.0))
     obstacles = []
     for _ in range(draw(st.integers(0, 3))):
         kind = draw(st.sampled_from(["static", "linear", "circular", "waypoints"]))
-        o = {"motion": kind, "position": [draw(coord), draw(coord)]}
+        o = {"motion": kind}
+        if kind != "circular":                  # a circle has a center, no position
+            o["position"] = [draw(coord), draw(coord)]
         if kind == "linear":
             o["velocity"] = [draw(st.floats(-1, 1)), draw(st.floats(-1, 1))]
         if kind == "circular":
@@ -94,7 +99,7 @@ def valid_scenarios(draw):
         "formation": {"gain": draw(st.floats(0.1, 0.9)) / (0.05 * dmax), "adjacency": A.tolist()},
         "sensing": {"mode": draw(st.sampled_from(["estimate", "oracle"])), "noise_std": draw(st.sampled_from([0.0, 0.05]))},
         "avoidance": {"law": draw(st.sampled_from([x for x in law_names()]))},
-        "topology": {"comm_range": draw(st.floats(0.5, 10))},
+        "topology": {"comm_range": max(draw(st.floats(0.5, 10)), longest)},
         "faults": {"loss_model": draw(st.sampled_from(["none", "bernoulli", "gilbert_elliott"])),
                    "loss_probability": draw(st.floats(0, 1)), "on_loss": draw(st.sampled_from(["drop", "hold"])),
                    "delay_steps": draw(st.integers(0, 3))},

@@ -80,8 +80,8 @@ def test_the_resolved_file_keeps_the_preset_values():
     ({"agents.projection_distance": "x"}, "agents.projection_distance must be a finite number; got 'x'"),
     ({"agents.velocity_gain": 0}, "agents.velocity_gain must be > 0; got 0"),
     ({"agents.preset": "gritbot"}, "agents.preset must be one of gritsbot; got 'gritbot'; did you mean 'gritsbot'?"),
-    ({"agents.dynamic": "unicycle"}, ("unknown key 'agents.dynamic'; did you mean 'dynamics'? (valid: positions, "
-                                     "offsets, leader, collision_radius, dynamics, headings, projection_distance, "
+    ({"agents.dynamic": "unicycle"}, ("unknown key 'agents.dynamic' in override 'agents.dynamic'; did you mean "
+                                     "'dynamics'? (valid: positions, offsets, leader, collision_radius, dynamics, headings, projection_distance, "
                                      "max_speed, max_turn_rate, max_acceleration, velocity_gain, preset)")),
 ])
 def test_exact_messages(override, message):

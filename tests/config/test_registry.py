@@ -200,7 +200,8 @@ def test_config_alone_loads_a_file_and_refuses_a_bad_law_parameter():
     valid = ", ".join(f.name for f in dataclasses.fields(avoidance.law_class("paper")))
     assert out.stdout.splitlines() == [
         "avoidance.gain must be > 0; got -0.5",
-        f"unknown key 'avoidance.protection_radus' for law 'paper'; did you mean 'protection_radius'? (valid: {valid})",
+        f"unknown key 'avoidance.protection_radus' in override 'avoidance.protection_radus' for law 'paper'; "
+        f"did you mean 'protection_radius'? (valid: {valid})",
     ]
 
 

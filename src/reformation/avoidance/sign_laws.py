@@ -99,11 +99,14 @@ _PARAMS_DOC = """
 
 @dataclass(frozen=True)
 class _SignLaw(AvoidanceLaw):
-    gain: float = field(default=0.5, metadata={"rule": number(gt=0)})
-    protection_radius: float = field(default=0.8, metadata={"rule": number(gt=0)})
-    min_axis_distance: float = field(default=0.5, metadata={"rule": number(gt=0)})
-    approach_gate: bool = field(default=True, metadata={"rule": boolean})
-    cross_sign: str = field(default="avoiding", metadata={"rule": one_of("avoiding", "textbook")})
+    gain: float = field(default=0.5, metadata={"rule": number(gt=0), "unit": "m^2/s", "eq": "(4)"})
+    protection_radius: float = field(default=0.8, metadata={"rule": number(gt=0), "unit": "m",
+                                                            "eq": "(5), Algorithm 1",
+                                                            "constraint": "> 0, < sensing.detection_radius"})
+    min_axis_distance: float = field(default=0.5, metadata={"rule": number(gt=0), "unit": "m",
+                                                            "eq": "(4) clipping, (9)"})
+    approach_gate: bool = field(default=True, metadata={"rule": boolean, "eq": "(6), Lemma 1"})
+    cross_sign: str = field(default="avoiding", metadata={"rule": one_of("avoiding", "textbook"), "eq": "(7)"})
 
     axis_factor = True
     rotation_equivariant = False

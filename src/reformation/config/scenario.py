@@ -6,7 +6,17 @@ A scenario is a TOML file with the tables ``[simulation]``, ``[agents]``,
 files (``agents.leader``), as in the paper; the adjacency follows the paper's
 convention, ``a_ij = 1`` when agent j sends to agent i. Every key is checked: an
 unknown key names the nearest valid one, a bad value names the field, the constraint
-and the value. Built-in scenarios ship in ``reformation/config/scenarios``.
+and the value. Built-in scenarios ship in ``reformation/config/scenarios``. Every key,
+with its type, default, unit, constraint and equation, is in ``docs/scenario.md``,
+generated from the fields' metadata by :mod:`reformation.config.schema`.
+
+The leader, the obstacles and the intruders move by a ``motion``; each field of theirs
+belongs to some motions (metadata ``motions``) and some are needed by a motion
+(``required_for``): a field of another motion is refused, from a file if it is given, from
+Python if it differs from its default, and a needed one must be given. ``static`` and
+``stationary`` name the same motion in both tables (the resolved file writes ``static``
+for obstacles, ``stationary`` for the leader). ``topology.comm_range`` must reach the
+longest arc of A in the desired formation (the offsets), or that arc could never hold.
 
 What is checked here is fields and how they fit together; no algorithm runs and none is
 imported. The avoidance law and the dynamics model are looked up by name in the
@@ -27,6 +37,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import itertools
+import re
 import tomllib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -36,12 +47,13 @@ from pathlib import Path
 import numpy as np
 
 from reformation.core.sizes import DENSE_CHECK_MAX_AGENTS  # re-exported: older code imports it from here
-from reformation.config.registry import DYNAMICS, law_class, make_law, switch_law
+from reformation.config.registry import DYNAMICS, LAWS, law_class, make_law, switch_law
 from reformation.config.validation import (
     InputError,
     boolean,
     build,
     check,
+    described,
     float_array,
     is_held,
     number,
@@ -67,14 +79,30 @@ _POS = number(gt=0)
 _NONNEG = number(ge=0)
 
 
-def _f(default, rule, doc=""):
-    return field(default=default, metadata={"rule": rule, "doc": doc})
+def _meta(rule, doc, unit, eq, motions, required_for, constraint=None, **more) -> dict:
+    meta = {"rule": rule, "doc": doc, **more}
+    for key, value in (("unit", unit), ("eq", eq), ("motions", motions), ("required_for", required_for),
+                       ("constraint", constraint)):
+        if value is not None:
+            meta[key] = value
+    return meta
 
 
-def _fa(empty_shape, dtype, rule, doc=""):
-    """An array field: a read-only ndarray, by default empty of shape ``empty_shape``."""
+def _f(default, rule, doc="", *, unit=None, eq=None, motions=None, required_for=None, constraint=None):
+    """A field with its rule and documentation. ``unit`` (``"m"``, ``"1/s"``; ``""``: none),
+    ``eq`` (the paper's equation, ``"(2)"``) and ``constraint`` (where a cross-field check
+    says more than the rule) go to the scenario reference (:mod:`reformation.config.schema`);
+    ``motions``: the motions the field belongs to (a field of another motion is refused);
+    ``required_for``: the motions that need it given."""
+    return field(default=default, metadata=_meta(rule, doc, unit, eq, motions, required_for, constraint))
+
+
+def _fa(empty_shape, dtype, rule, doc="", *, unit=None, eq=None, required=False, constraint=None):
+    """An array field: a read-only ndarray, by default empty of shape ``empty_shape``
+    (``required``: a scenario must give it, as agents.positions)."""
+    more = {"default_text": "required"} if required else {}
     return field(default_factory=lambda: readonly(np.zeros(empty_shape, dtype)),
-                 metadata={"rule": rule, "doc": doc, "array": True})
+                 metadata=_meta(rule, doc, unit, eq, None, None, constraint, array=True, **more))
 
 
 def _same(a, b) -> bool:
@@ -121,11 +149,13 @@ class _ArrayFields:
 
 @dataclass(frozen=True)
 class SimulationConfig:
-    dt: float = _f(0.05, _POS, "Euler step, s")
-    duration: float = _f(100.0, _POS, "simulated time, s")
-    seed: int = _f(0, number(ge=0, integer=True), "seed of every random draw")
-    allow_unstable: bool = _f(False, boolean, "run even if gain*dt violates the stability bound")
-    record_every: int = _f(1, number(ge=1, integer=True), "keep every k-th step in the trajectory")
+    dt: float = _f(0.05, _POS, "Euler step of p' = u, s", eq="(1)")
+    duration: float = _f(100.0, _POS, "simulated time, s", constraint="> 0, at least one step dt")
+    seed: int = _f(0, number(ge=0, integer=True), "seed of every random draw (sensing noise, faults)")
+    allow_unstable: bool = _f(False, boolean, "run even if formation.gain * dt or leader.tracking_gain * dt "
+                                              "violates the stability bound of the Euler step", eq="(1)")
+    record_every: int = _f(1, number(ge=1, integer=True),
+                           "keep every k-th step in the trajectory (metrics see every step)")
     neighbor_search: str = _f("auto", one_of("auto", "dense", "tree"),
                               "agent-obstacle and agent-agent pairs: KD-tree or all distances (same results); "
                               "auto: the tree for large swarms")
@@ -135,6 +165,7 @@ class SimulationConfig:
         return int(round(self.duration / self.dt))
 
 
+@described("[[0 or 1, ...], ...]", "N x N, entries 0 or 1, zero diagonal")
 def _adjacency(field_name, value):
     if not isinstance(value, (list, tuple, np.ndarray)) or (isinstance(value, np.ndarray) and value.ndim == 0):
         raise InputError(f"{field_name} must be a matrix of 0/1 rows; got {value!r}")
@@ -157,6 +188,7 @@ def _has_bool(value) -> bool:
     return bool in kinds or np.bool_ in kinds
 
 
+@described("[[i, j], ...]", "agent numbers from 1, no self-loop [i, i], each arc once")
 def _arcs(field_name, value):
     pairs_msg = f"{field_name} must be a list of [receiver, sender] pairs; got {{}}"
     if not isinstance(value, (list, tuple, np.ndarray)) or (isinstance(value, np.ndarray) and value.ndim == 0):
@@ -215,11 +247,18 @@ def _dynamics_name(field_name, value):
     return DYNAMICS.check_name(value, field_name)
 
 
+_dynamics_name.kind, _dynamics_name.registry = "string", DYNAMICS     # the reference lists its names
+
+
 @dataclass(frozen=True, eq=False)
 class AgentsConfig(_ArrayFields):
-    positions: np.ndarray = _fa((0, 2), float, point_array(), "initial positions [x, y], m")
-    offsets: np.ndarray = _fa((0, 2), float, point_array(), "formation slots Delta_i relative to the leader, m")
-    leader: int = _f(1, number(ge=1, integer=True), "leader, numbered from 1")
+    positions: np.ndarray = _fa((0, 2), float, point_array(), "initial positions [x, y], one per agent, m",
+                                eq="(1)", required=True)
+    offsets: np.ndarray = _fa((0, 2), float, point_array(), "formation slots Delta_i relative to the leader "
+                              "(p_i* = p_leader + Delta_i; the leader's is [0, 0]), m", eq="(2)",
+                              required=True, constraint="one [x, y] per agent (as positions), finite")
+    leader: int = _f(1, number(ge=1, integer=True), "leader, numbered from 1",
+                     constraint=">= 1, <= the number of agents")
     collision_radius: float = _f(0.1, _NONNEG, "agent-agent distance counted as a collision, and ORCA's agent "
                                                 "radius unless avoidance.radius is given, m")
     dynamics: str = _f("single_integrator", _dynamics_name,
@@ -227,20 +266,22 @@ class AgentsConfig(_ArrayFields):
                        "(p' = u), unicycle, double_integrator")
     headings: np.ndarray | None = field(default=None, metadata={
         "rule": optional(float_array), "optional_array": True,
-        "doc": "initial heading theta per agent, rad (only the unicycle uses them); absent: 0 rad for every agent"})
-    projection_distance: float = _f(None, _POS, "unicycle: the controlled point is this far ahead of the axle, m "
-                                                "(default 0.05, or the preset's)")
-    max_speed: float | None = _f(None, optional(_POS), "unicycle, double integrator: |v| limit, m/s "
-                                                       "(absent: no limit, or the preset's)")
-    max_turn_rate: float | None = _f(None, optional(_POS), "unicycle: |omega| limit, rad/s (absent: no limit, "
-                                                           "or the preset's)")
-    max_acceleration: float | None = _f(None, optional(_POS), "double integrator: |a| limit, m/s^2 "
-                                                              "(absent: no limit)")
-    velocity_gain: float = _f(None, _POS, "double integrator: k in a = sat(k (u - v), max_acceleration), 1/s "
-                                          "(default 5.0)")
+        "doc": "initial heading theta per agent (only the unicycle uses them); absent: 0 rad for every agent",
+        "unit": "rad", "constraint": "one angle per agent, finite"})
+    projection_distance: float = _f(None, _POS, "unicycle: the controlled point is this far ahead of the axle "
+                                                "(default 0.05, or the preset's)", unit="m")
+    max_speed: float | None = _f(None, optional(_POS), "unicycle, double integrator: |v| limit "
+                                                       "(absent: no limit, or the preset's)", unit="m/s")
+    max_turn_rate: float | None = _f(None, optional(_POS), "unicycle: |omega| limit (absent: no limit, "
+                                                           "or the preset's)", unit="rad/s")
+    max_acceleration: float | None = _f(None, optional(_POS), "double integrator: |a| limit "
+                                                              "(absent: no limit)", unit="m/s^2")
+    velocity_gain: float = _f(None, _POS, "double integrator: k in a = sat(k (u - v), max_acceleration) "
+                                          "(default 5.0)", unit="1/s")
     preset: str | None = _f(None, optional(one_of(*PRESETS)),
-                            "gritsbot: Robotarium's GRITSbot, max_speed 0.2 m/s, max_turn_rate 3.636 rad/s, "
-                            "projection_distance 0.05 m; the fields given override it")
+                            "named set of dynamics fields; gritsbot: Robotarium's GRITSbot, max_speed 0.2 m/s, "
+                            "max_turn_rate 3.636 rad/s, projection_distance 0.05 m; the fields given override it",
+                            unit="")
 
     def __post_init__(self):
         self._hold_arrays("agents")
@@ -260,11 +301,14 @@ class AgentsConfig(_ArrayFields):
 
 @dataclass(frozen=True, eq=False)
 class FormationConfig(_ArrayFields):
-    gain: float = _f(1.0, _POS, "epsilon of eq. (2), 1/s")
-    adjacency: np.ndarray = _fa((0, 0), np.int8, _adjacency, "a_ij = 1: agent j sends to agent i")
+    gain: float = _f(1.0, _POS, "epsilon of eq. (2), 1/s", eq="(2)")
+    adjacency: np.ndarray = _fa((0, 0), np.int8, _adjacency, "A: a_ij = 1 when agent j sends to agent i "
+                                "(give this or arcs)", eq="(2), (11)")
     arcs: np.ndarray = _fa((0, 2), np.int64, _arcs,
-                           "instead of adjacency, for large swarms: [i, j] = agent j sends to agent i, from 1")
-    feedforward: bool = _f(False, boolean, "broadcast the leader's reference velocity to followers")
+                           "instead of adjacency, for large swarms: [i, j] = agent j sends to agent i, "
+                           "numbered from 1", eq="(2), (11)")
+    feedforward: bool = _f(False, boolean, "broadcast the leader's reference velocity to the followers, which "
+                                           "add it to eq. (2) (no lag behind a moving leader)", eq="(10)")
 
     def __post_init__(self):
         self._hold_arrays("formation")
@@ -312,23 +356,44 @@ class FormationConfig(_ArrayFields):
         return readonly(a)
 
 
+_LEADER_MOTION = one_of("stationary", "constant_velocity", "waypoints", aliases={"static": "stationary"})
+
+
 @dataclass(frozen=True)
 class LeaderConfig:
-    motion: str = _f("stationary", one_of("stationary", "constant_velocity", "waypoints"))
-    velocity: tuple = _f((0.0, 0.0), vector2, "constant_velocity: m/s")
-    start_time: float = _f(0.0, _NONNEG, "when the reference starts moving, s")
-    goal: tuple | None = _f(None, optional(vector2), "constant_velocity: where it stops (on its ray)")
-    waypoints: tuple | None = _f(None, optional(points()), "waypoints: after the start position")
-    speed: float = _f(0.0, _NONNEG, "waypoints: m/s")
-    tracking_gain: float = _f(1.0, _NONNEG, "k in u = v_ref + k (p_ref - p_leader), 1/s")
+    """The leader's reference p_ref(t), from its start position (``agents.positions``)."""
+
+    motion: str = _f("stationary", _LEADER_MOTION,
+                     "stationary (or static): stays at its start; constant_velocity: from start_time at "
+                     "velocity, stopping at goal if given; waypoints: from start_time along the waypoints at "
+                     "speed", unit="", eq="(10)")
+    velocity: tuple | None = _f(None, optional(vector2), "reference velocity; [0, 0] is allowed and stands "
+                                "still", unit="m/s", eq="(10)", motions=("constant_velocity",),
+                                required_for=("constant_velocity",))
+    start_time: float = _f(0.0, _NONNEG, "when the reference starts moving, s", eq="(10)",
+                           motions=("constant_velocity", "waypoints"))
+    goal: tuple | None = _f(None, optional(vector2), "where it stops, on the ray from the start along velocity "
+                            "(absent: it never stops)", unit="m", eq="(10)", motions=("constant_velocity",))
+    waypoints: tuple | None = _f(None, optional(points()), "the points visited after the start position", unit="m",
+                                 eq="(10)", motions=("waypoints",), required_for=("waypoints",))
+    speed: float = _f(0.0, _NONNEG, "speed along the waypoints, m/s", eq="(10)", motions=("waypoints",),
+                      required_for=("waypoints",), constraint="> 0")
+    tracking_gain: float = _f(1.0, _NONNEG, "k in u = v_ref + k (p_ref - p_leader), 1/s", eq="(10)")
+
+    def __post_init__(self):
+        _canonical_motion(self, _LEADER_MOTION)
 
 
 @dataclass(frozen=True)
 class SensingConfig:
-    detection_radius: float = _f(1.0, _POS, "R, m")
-    sampling_period: float = _f(0.1, _POS, "t_s, a multiple of dt, s")
-    mode: str = _f("estimate", one_of("estimate", "oracle"), "eq. (3) estimate, or true velocity")
-    noise_std: float = _f(0.0, _NONNEG, "Gaussian noise on sampled positions, m")
+    detection_radius: float = _f(1.0, _POS, "R: an obstacle is detected within this distance, m",
+                                 eq="(3), Algorithm 1", constraint="> 0, > avoidance.protection_radius")
+    sampling_period: float = _f(0.1, _POS, "t_s between position samples, s", eq="(3)",
+                                constraint="> 0, a whole multiple of simulation.dt")
+    mode: str = _f("estimate", one_of("estimate", "oracle"),
+                   "estimate: the velocity of eq. (3) from two samples; oracle: the true position and velocity",
+                   unit="", eq="(3)")
+    noise_std: float = _f(0.0, _NONNEG, "standard deviation of Gaussian noise on sampled positions, m", eq="(3)")
 
 
 @dataclass(frozen=True)
@@ -363,33 +428,65 @@ class AvoidanceConfig:
 
 @dataclass(frozen=True)
 class TopologyConfig:
-    comm_range: float = _f(3.0, _POS, "R_c of eq. (11), m")
-    hysteresis: float = _f(0.0, _NONNEG, "restore only at or below R_c - h, m")
-    dwell_time: float = _f(0.0, _NONNEG, "a link must stay restorable this long, s")
+    comm_range: float = _f(3.0, _POS, "R_c of eq. (11): an arc of A is up while its agents are at most this far "
+                           "apart, m", eq="(11)", constraint="> 0, and at least the longest arc of A in the desired "
+                           "formation (the distance of its agents' offsets)")
+    hysteresis: float = _f(0.0, _NONNEG, "a broken link is restored only at or below R_c - h, m",
+                           eq="(11)", constraint=">= 0, < comm_range")
+    dwell_time: float = _f(0.0, _NONNEG, "a broken link must stay restorable this long before it is restored, s",
+                           eq="(11)")
     trust: str = _f("whitelist", one_of("whitelist", "open"),
-                    "whitelist: only arcs of A, eq. (11); open: any agent within R_c (insecure)")
+                    "whitelist: only arcs of A, eq. (11); open: any agent within R_c (insecure)", unit="", eq="(11)")
+
+
+_OBSTACLE_MOTION = one_of("static", "linear", "circular", "waypoints", aliases={"stationary": "static"})
+
+
+def _canonical_motion(obj, rule) -> None:
+    """``motion`` given as an alias (``stationary`` for ``static``): the canonical word."""
+    if isinstance(obj.motion, str) and obj.motion in rule.aliases:
+        object.__setattr__(obj, "motion", rule.aliases[obj.motion])
 
 
 @dataclass(frozen=True)
 class ObstacleConfig:
-    motion: str = _f("static", one_of("static", "linear", "circular", "waypoints"))
-    position: tuple = _f((0.0, 0.0), vector2, "static, linear: position at t = 0 (waypoints: start)")
-    velocity: tuple = _f((0.0, 0.0), vector2, "linear: m/s")
-    center: tuple = _f((0.0, 0.0), vector2, "circular: centre, m")
-    radius: float = _f(0.0, _NONNEG, "circular: radius of the path, m")
-    angular_velocity: float = _f(1.0, number(), "circular: rad/s")
-    phase: float = _f(0.0, number(), "circular: angle at t = 0, rad")
-    waypoints: tuple | None = _f(None, optional(points()), "waypoints: after the start position")
-    speed: float = _f(0.0, _NONNEG, "waypoints: m/s")
-    loop: bool = _f(False, boolean, "waypoints: loop back to the start")
-    start_time: float = _f(0.0, _NONNEG, "linear, waypoints: when it starts moving, s")
-    collision_radius: float = _f(0.2, _NONNEG, "agent-obstacle distance counted as a collision, m")
+    """A moving obstacle (and, as :class:`IntruderConfig`, an intruder). Each motion has its own
+    fields (:meth:`track`); a field of another motion is refused."""
+
+    motion: str = _f("static", _OBSTACLE_MOTION,
+                     "static (or stationary): at position; linear: from position at velocity from start_time; "
+                     "circular: on the circle of radius about center; waypoints: from position along the "
+                     "waypoints at speed from start_time, looping if loop", unit="")
+    position: tuple = _f((0.0, 0.0), vector2, "position at t = 0 (waypoints: the start), m",
+                         motions=("static", "linear", "waypoints"))
+    velocity: tuple | None = _f(None, optional(vector2), "constant velocity from start_time; [0, 0] is allowed "
+                                "and stands still, as static", unit="m/s", motions=("linear",),
+                                required_for=("linear",))
+    center: tuple = _f((0.0, 0.0), vector2, "centre of the circle, m", motions=("circular",))
+    radius: float | None = _f(None, optional(_NONNEG), "radius of the circle (0: at rest at center), m",
+                              motions=("circular",), required_for=("circular",))
+    angular_velocity: float = _f(1.0, number(), "angular velocity on the circle, counter-clockwise > 0, rad/s",
+                                 motions=("circular",))
+    phase: float = _f(0.0, number(), "angle on the circle at t = 0, rad", motions=("circular",))
+    waypoints: tuple | None = _f(None, optional(points()), "the points visited after position", unit="m",
+                                 motions=("waypoints",), required_for=("waypoints",))
+    speed: float = _f(0.0, _NONNEG, "speed along the waypoints, m/s", motions=("waypoints",),
+                      required_for=("waypoints",), constraint="> 0")
+    loop: bool = _f(False, boolean, "after the last waypoint, go back to position and round again",
+                    motions=("waypoints",))
+    start_time: float = _f(0.0, _NONNEG, "when it starts moving (at rest before), s",
+                           motions=("linear", "waypoints"))
+    collision_radius: float = _f(0.2, _NONNEG, "agent-obstacle distance counted as a collision (reported, "
+                                               "not prevented), m")
+
+    def __post_init__(self):
+        _canonical_motion(self, _OBSTACLE_MOTION)
 
     def track(self) -> dict:
         kind = {"static": "static", "linear": "linear", "circular": "circular", "waypoints": "polyline"}[self.motion]
         return {
-            "kind": kind, "origin": self.position, "velocity": self.velocity, "center": self.center,
-            "radius": self.radius, "omega": self.angular_velocity, "phase": self.phase,
+            "kind": kind, "origin": self.position, "velocity": self.velocity or (0.0, 0.0), "center": self.center,
+            "radius": self.radius or 0.0, "omega": self.angular_velocity, "phase": self.phase,
             "waypoints": (self.position,) + tuple(self.waypoints or ()), "speed": self.speed,
             "loop": self.loop, "start_time": self.start_time,
         }
@@ -402,30 +499,39 @@ _PROB = number(ge=0, le=1)
 class FaultsConfig:
     """Communication and sensor faults, drawn from ``simulation.seed``."""
 
-    loss_model: str = _f("none", one_of("none", "bernoulli", "gilbert_elliott"), "packet loss per arc per step")
-    loss_probability: float = _f(0.0, _PROB, "bernoulli: P(lost)")
-    good_to_bad: float = _f(0.0, _PROB, "gilbert_elliott: P(good -> bad) per step")
-    bad_to_good: float = _f(1.0, _PROB, "gilbert_elliott: P(bad -> good) per step")
-    loss_good: float = _f(0.0, _PROB, "gilbert_elliott: P(lost) in the good state")
-    loss_bad: float = _f(1.0, _PROB, "gilbert_elliott: P(lost) in the bad state")
-    on_loss: str = _f("drop", one_of("drop", "hold"), "a lost message drops the term, or holds the last received value")
+    loss_model: str = _f("none", one_of("none", "bernoulli", "gilbert_elliott"), "packet loss per arc per step: "
+                         "none, independent (bernoulli) or bursty (a two-state Gilbert-Elliott chain)", unit="",
+                         eq="(11)")
+    loss_probability: float = _f(0.0, _PROB, "bernoulli: P(a message is lost)", unit="")
+    good_to_bad: float = _f(0.0, _PROB, "gilbert_elliott: P(good -> bad) per step", unit="")
+    bad_to_good: float = _f(1.0, _PROB, "gilbert_elliott: P(bad -> good) per step", unit="")
+    loss_good: float = _f(0.0, _PROB, "gilbert_elliott: P(lost) in the good state", unit="")
+    loss_bad: float = _f(1.0, _PROB, "gilbert_elliott: P(lost) in the bad state", unit="")
+    on_loss: str = _f("drop", one_of("drop", "hold"), "a lost message drops its term of eq. (2), or holds the "
+                      "last value received", unit="", eq="(2)")
     delay_steps: int = _f(0, number(ge=0, le=100_000, integer=True),
-                          "messages arrive this many steps late (a history of that many steps is kept)")
-    missed_sample_probability: float = _f(0.0, number(ge=0, lt=1), "P(a sensor sample is missed)")
+                          "messages arrive this many steps late (a history of that many steps is kept)",
+                          unit="steps", constraint=">= 0, <= 100000 and <= the number of steps")
+    missed_sample_probability: float = _f(0.0, number(ge=0, lt=1), "P(a sensor sample is missed)", unit="",
+                                          eq="(3)")
 
 
 @dataclass(frozen=True)
 class FailureConfig:
-    agent: int = _f(1, number(ge=1, integer=True), "agent, numbered from 1")
+    agent: int = _f(1, number(ge=1, integer=True), "the agent that fails, numbered from 1",
+                    constraint=">= 1, <= the number of agents")
     time: float = _f(0.0, _NONNEG, "from this time on, s")
-    mode: str = _f("stop_moving", one_of("stop_moving", "stop_transmitting"))
+    mode: str = _f("stop_moving", one_of("stop_moving", "stop_transmitting"),
+                   "stop_moving: it stays where it is (and still transmits); stop_transmitting: it moves but "
+                   "sends nothing", unit="")
 
 
 @dataclass(frozen=True)
 class IntruderConfig(ObstacleConfig):
     """An agent outside A that broadcasts a forged formation reference ``p + forged_offset``."""
 
-    forged_offset: tuple = _f((0.0, 0.0), vector2, "added to its true position in what it broadcasts, m")
+    forged_offset: tuple = _f((0.0, 0.0), vector2, "added to its true position in what it broadcasts, m",
+                              eq="(11)")
 
 
 @dataclass(frozen=True)
@@ -470,13 +576,25 @@ _TOP_KEYS = ("name", "description", *_SECTIONS, "avoidance", *_LISTS)
 
 
 def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
-    """Validate a scenario mapping (as read from TOML) into a :class:`Scenario`."""
+    """Validate a scenario mapping (as read from TOML) into a :class:`Scenario`.
+
+    Besides every field rule and cross-field constraint (:func:`validate`), what the table
+    gives is checked: a field of another motion (``radius`` on a ``linear`` obstacle) is
+    refused even at its default value, and a motion's defining field (``velocity`` of a
+    ``linear`` obstacle) must be given.
+    """
     if not isinstance(raw, dict):
         raise InputError(f"{source} must be a table; got {raw!r}")
     for key in raw:
         if key not in _TOP_KEYS:
             raise InputError(f"unknown key '{key}' in {source}{suggest(key, _TOP_KEYS)}")
+    if raw.get("agents") is None:
+        raise InputError(f"[agents] is missing: {_NEEDS_AGENTS}")
     sections = {name: build(cls, raw.get(name), name) for name, cls in _SECTIONS.items()}
+    for key in ("positions", "offsets"):
+        if raw["agents"].get(key) is None:
+            raise InputError(f"agents.{key} is missing: {_NEEDS_AGENTS}")
+    _check_motion(sections["leader"], "leader", raw.get("leader") or {})
     av = raw.get("avoidance", {})
     if not isinstance(av, dict):
         raise InputError(f"avoidance must be a table; got {av!r}")
@@ -491,6 +609,9 @@ def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
         if not isinstance(items, list):
             raise InputError(f"{key} must be an array of tables ([[{key}]]); got {items!r}")
         lists[key] = tuple(build(cls, o, f"{key}[{k}]") for k, o in enumerate(items))
+        if key in _MOVING:
+            for k, (o, table) in enumerate(zip(lists[key], items)):
+                _check_motion(o, f"{key}[{k}]", table)
     name = text("name", raw.get("name", "unnamed"))
     description = text("description", raw.get("description", ""))
     scenario = Scenario(name=name, description=description, avoidance=AvoidanceConfig(law_name, law),
@@ -499,8 +620,56 @@ def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
     return _mark_valid(scenario)
 
 
+_NEEDS_AGENTS = "a scenario needs agents.positions and agents.offsets"
+_MOVING = ("obstacles", "intruders")             # the arrays of tables with a motion (and [leader])
+
+
+def _motions_text(motions) -> str:
+    names = [f"'{m}'" for m in motions]
+    if len(names) == 1:
+        return f"motion {names[0]}"
+    return f"motions {', '.join(names[:-1])} and {names[-1]}"
+
+
+def motion_fields(cls, motion: str) -> list[str]:
+    """The fields of dataclass ``cls`` (:class:`ObstacleConfig`, :class:`IntruderConfig`,
+    :class:`LeaderConfig`) that belong to ``motion``: its own and those of every motion."""
+    return [f.name for f in dataclasses.fields(cls) if motion in f.metadata.get("motions", (motion,))]
+
+
+def _check_motion(obj, path: str, given: dict | None) -> None:
+    """A field of another motion is refused and a field the motion needs must be given.
+    ``given``: the table as given (the keys it holds, from a file or a dict); ``None`` for an
+    object built in Python, whose fields are compared with their defaults instead."""
+    motion = obj.motion
+    fields = dataclasses.fields(obj)
+    for f in fields:
+        motions = f.metadata.get("motions")
+        if motions is None or motion in motions:
+            continue
+        if given is not None:
+            if f.name not in given:
+                continue
+            value = given[f.name]
+        else:
+            value = getattr(obj, f.name)
+            default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+            if _same(value, default):
+                continue
+        raise InputError(f"{path}.{f.name} applies to {_motions_text(motions)} only; got {value!r} with "
+                         f"motion '{motion}'")
+    for f in fields:
+        if motion not in f.metadata.get("required_for", ()):
+            continue
+        if (given.get(f.name) is None) if given is not None else (getattr(obj, f.name) is None):
+            raise InputError(f"{path}.{f.name} must be given for motion '{motion}'; got nothing")
+
+
 def validate(s: Scenario) -> Scenario:
     """Field rules again (for objects built in Python) and every cross-field constraint.
+
+    Built in Python, a field of another motion is refused when it differs from its default
+    (a file's table is checked for the keys it gives, by :func:`parse_scenario`).
 
     Checks the fields only: no algorithm runs here. The checks on the formation graph (the
     leader reaches every agent, the gain * dt step bound) need graph algorithms and live in
@@ -523,6 +692,10 @@ def validate(s: Scenario) -> Scenario:
         raise InputError(f"avoidance.instance must be a {cls.__name__} (the parameters of law '{av.law}'); "
                          f"got {type(av.instance).__name__}")
     check(av.instance, "avoidance")
+    _check_motion(s.leader, "leader", None)
+    for key in _MOVING:
+        for k, o in enumerate(getattr(s, key)):
+            _check_motion(o, f"{key}[{k}]", None)
     _check_together(s)
     return _mark_valid(s)
 
@@ -567,6 +740,7 @@ def _check_together(s: Scenario) -> None:
     if s.topology.hysteresis >= s.topology.comm_range:
         raise InputError(
             f"topology.hysteresis must be < topology.comm_range ({s.topology.comm_range}); got {s.topology.hysteresis}")
+    _check_range(s)
     if not np.isfinite(s.simulation.duration / s.simulation.dt):
         raise InputError(f"simulation.duration must be a finite number of steps simulation.dt ({s.simulation.dt}); "
                          f"got {s.simulation.duration}")
@@ -575,8 +749,6 @@ def _check_together(s: Scenario) -> None:
     _check_leader(s)
     for key in ("obstacles", "intruders"):
         for k, o in enumerate(getattr(s, key)):
-            if o.motion == "waypoints" and not o.waypoints:
-                raise InputError(f"{key}[{k}].waypoints must list at least one point for motion 'waypoints'; got {o.waypoints!r}")
             if o.motion == "waypoints" and o.speed <= 0:
                 raise InputError(f"{key}[{k}].speed must be > 0 for motion 'waypoints'; got {o.speed}")
     if s.faults.delay_steps > s.simulation.steps:
@@ -587,11 +759,32 @@ def _check_together(s: Scenario) -> None:
             raise InputError(f"failures[{k}].agent must be between 1 and {n}; got {f.agent}")
 
 
+def _check_range(s: Scenario) -> None:
+    """``topology.comm_range`` at least the longest arc of A in the desired formation (the
+    offsets): otherwise that arc is down even with every agent on its slot, and the formation
+    cannot hold it. Vectorised over the arcs."""
+    arcs = s.formation._sorted_arcs                # (E, 2) receiver, sender; 0-based
+    if not len(arcs):
+        return
+    d = s.agents.offsets[arcs[:, 0]] - s.agents.offsets[arcs[:, 1]]
+    length = np.hypot(d[:, 0], d[:, 1])
+    k = int(np.argmax(length))
+    rc = s.topology.comm_range
+    if length[k] <= rc * (1 + 1e-12):
+        return
+    i, j = (int(x) for x in arcs[k])
+    both = bool(np.any((arcs[:, 0] == j) & (arcs[:, 1] == i)))
+    which = f"link {min(i, j) + 1}-{max(i, j) + 1}" if both else f"arc {j + 1}->{i + 1}"
+    shown = f"{round(float(length[k]), 2):g}"
+    if float(shown) <= rc:                        # rounding would hide the difference
+        shown = f"{float(length[k]):.6g}"
+    raise InputError(f"topology.comm_range must be at least the longest desired link of A ({shown} m, {which}) "
+                     f"so the formation can hold its links; got {rc}")
+
+
 def _check_leader(s: Scenario) -> None:
     ld = s.leader
     if ld.motion == "waypoints":
-        if not ld.waypoints:
-            raise InputError(f"leader.waypoints must list at least one point for motion 'waypoints'; got {ld.waypoints!r}")
         if ld.speed <= 0:
             raise InputError(f"leader.speed must be > 0 for motion 'waypoints'; got {ld.speed}")
     if ld.motion == "constant_velocity" and ld.goal is not None:
@@ -620,47 +813,172 @@ def builtin_names() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def _read_raw(source: str | Path) -> tuple[dict, str]:
+def _read_raw(source: str | Path) -> tuple[dict, str, str | None]:
+    """The raw table of a built-in name or a file path, its label in messages, and the
+    file's stem (``None`` for a built-in): a file without ``name`` is named after itself."""
     path = Path(source)
-    if path.suffix == ".toml" or path.exists():
+    text_source = str(source)
+    if path.is_dir():
+        raise InputError(f"scenario path {text_source!r} is a directory, not a scenario file{_toml_files_in(path)}")
+    looks_like_path = path.suffix != "" or "/" in text_source or "\\" in text_source or path.exists()
+    if looks_like_path:
         if not path.is_file():
-            raise InputError(f"scenario file {str(path)!r} does not exist")
+            raise InputError(f"scenario file {text_source!r} does not exist{_near_file(path)}")
         data = path.read_bytes()
-        label = str(path)
+        label, stem = text_source, path.stem
     else:
         names = builtin_names()
-        if str(source) not in names:
-            raise InputError(f"unknown scenario '{source}'{suggest(str(source), names)} "
+        if text_source not in names:
+            hint = suggest(text_source, names) or _near_file(path)      # a built-in, else a file here
+            raise InputError(f"unknown scenario '{source}'{hint} "
                              f"(built-in: {', '.join(names)}; or give a .toml path)")
         data = (resources.files("reformation.config") / "scenarios" / f"{source}.toml").read_bytes()
-        label = str(source)
+        label, stem = text_source, None
     try:
         raw = tomllib.loads(data.decode("utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"{label} is not valid TOML: {exc}") from None
-    return raw, label
+    return raw, label, stem
+
+
+_LOOK_AT = 1000          # entries of a folder looked at for a suggestion (a huge folder is not listed)
+
+
+def _tomls(folder: Path) -> list[Path]:
+    try:
+        entries = list(itertools.islice(folder.iterdir(), _LOOK_AT))
+    except OSError:
+        return []
+    return sorted(p for p in entries if p.suffix == ".toml" and p.is_file())
+
+
+def _toml_files_in(folder: Path) -> str:
+    found = _tomls(folder)
+    if len(found) == 1:
+        return f"; did you mean {str(found[0])!r}?"
+    if not found:
+        return " (it holds no .toml file)"
+    shown = ", ".join(p.name for p in found[:5]) + (", ..." if len(found) > 5 else "")
+    return f" (it holds {len(found)} .toml files: {shown})"
+
+
+def _near_file(path: Path) -> str:
+    """``"; did you mean 'hex7.toml'?"`` for a .toml file of the same folder with a near
+    name (``hex7.tml``, ``hex8.toml``, ``hex7``), or ``""``. Names compare without their
+    suffix, which every candidate shares."""
+    folder = path.parent
+    if not folder.is_dir():
+        return ""
+    found = {p.stem: p for p in _tomls(folder)}
+    hint = suggest(path.stem, found)
+    if not hint:
+        return ""
+    match = found[hint[len("; did you mean '"):-2]]
+    return f"; did you mean {str(match)!r}?"
 
 
 def load_scenario(source: str | Path, overrides: dict | None = None, *, law: str | None = None) -> Scenario:
     """Load a built-in scenario by name, or a TOML file by path, and apply ``overrides``.
 
     ``overrides`` maps dotted keys to values, e.g. ``{"avoidance.law": "corrected",
-    "obstacles.0.velocity": [-0.2, -0.1]}``. ``law`` switches the avoidance law first,
-    keeping the parameters the new law accepts (``--law`` on the command line); an
-    ``avoidance.law`` override does the same.
+    "obstacles.0.velocity": [-0.2, -0.1]}`` (a list item also as ``obstacles[0].velocity``).
+    ``law`` switches the avoidance law first, keeping the parameters the new law accepts
+    (``--law`` on the command line); an ``avoidance.law`` override does the same. An
+    override of a ``motion`` (``leader.motion``, ``obstacles.0.motion``) likewise drops the
+    fields of the old motion that the new one does not have. A file without ``name`` is
+    named after the file (``hex7.toml``: ``hex7``).
     """
-    raw, label = _read_raw(source)
+    raw, label, stem = _read_raw(source)
+    if stem is not None and "name" not in raw:
+        raw["name"] = stem
     return parse_scenario(_override(raw, overrides, law), source=label)
 
 
 def _override(raw: dict, overrides: dict | None, law: str | None) -> dict:
-    """Switch the law (``law`` or an ``avoidance.law`` override), then set the other keys.
-    ``raw`` is private to the caller (just read, or just built): it is changed in place."""
+    """Check the override keys against the schema, switch the law (``law`` or an
+    ``avoidance.law`` override) and the motions (a ``motion`` override), then set the other
+    keys. ``raw`` is private to the caller (just read, or just built): it is changed in place."""
     overrides = dict(overrides or {})
     law = overrides.pop("avoidance.law", law)
+    table = raw.get("avoidance", {})
+    law_now = law if law is not None else table.get("law", "paper") if isinstance(table, dict) else None
+    for key in overrides:
+        _check_override_key(key, law_now)
     if law is not None:
         raw["avoidance"] = switch_law(raw.get("avoidance", {}), law)
+    _switch_motions(raw, overrides)
     return _set_keys(raw, overrides) if overrides else raw
+
+
+_BRACKETS = re.compile(r"\[(\d+)\]")
+
+
+def _dotted(key: str) -> str:
+    """``obstacles[0].motion`` as ``obstacles.0.motion`` (the two spellings of an index)."""
+    return _BRACKETS.sub(r".\1", key) if "[" in key else key
+
+
+def _check_override_key(key, law: str | None) -> None:
+    """An override key names a field of the schema (an index is checked when it is set):
+    else an error naming the override, with the nearest valid name."""
+    if not isinstance(key, str):
+        return                                    # _set_keys says what is wrong
+    parts = _dotted(key).split(".")
+    if not all(parts):
+        return
+    top = parts[0]
+    if top not in _TOP_KEYS:
+        raise InputError(f"unknown key '{top}' in override '{key}'{suggest(top, _TOP_KEYS)}")
+    if top in _SECTIONS and len(parts) > 1:
+        cls, name, shown, context = _SECTIONS[top], parts[1], f"{top}.{parts[1]}", ""
+    elif top in _LISTS and len(parts) > 2 and parts[1].isdigit():
+        cls, name, shown, context = _LISTS[top], parts[2], f"{top}[{parts[1]}].{parts[2]}", ""
+    elif top == "avoidance" and len(parts) > 1 and isinstance(law, str) and law in LAWS:
+        cls, name, shown, context = law_class(law), parts[1], f"avoidance.{parts[1]}", f" for law '{law}'"
+        if name == "law":
+            return
+    else:
+        return
+    fields = [f.name for f in dataclasses.fields(cls) if f.init]
+    if name not in fields:
+        valid = f" (valid: {', '.join(fields)})" if fields else " (it takes no parameters)"
+        raise InputError(f"unknown key '{shown}' in override '{key}'{context}{suggest(name, fields)}{valid}")
+
+
+_MOTION_CLASSES = {"leader": LeaderConfig, "obstacles": ObstacleConfig, "intruders": IntruderConfig}
+
+
+def _switch_motions(raw: dict, overrides: dict) -> None:
+    """For each override that changes a ``motion``, drop from its table the fields of the
+    old motion that the new one does not have (and that no override sets): as switching the
+    law drops the old law's parameters. A field of another motion set by an override stays,
+    to be refused."""
+    tables = {}
+    for key in overrides:
+        parts = _dotted(key).split(".") if isinstance(key, str) else []
+        if len(parts) == 2 and parts[0] == "leader":
+            tables.setdefault(("leader",), set()).add(parts[1])
+        elif len(parts) == 3 and parts[0] in ("obstacles", "intruders") and parts[1].isdigit():
+            tables.setdefault((parts[0], int(parts[1])), set()).add(parts[2])
+    for where, names in tables.items():
+        if "motion" not in names:
+            continue
+        cls = _MOTION_CLASSES[where[0]]
+        node = raw.get(where[0])
+        if len(where) == 2:
+            node = node[where[1]] if isinstance(node, list) and where[1] < len(node) else None
+        if not isinstance(node, dict):
+            continue
+        key = ".".join(map(str, where)) + ".motion"
+        rule = dataclasses.fields(cls)[0].metadata["rule"]
+        new = overrides[next(k for k in overrides if _dotted(k) == key)]
+        old = node.get("motion", dataclasses.fields(cls)[0].default)
+        new, old = (rule.aliases.get(m, m) if isinstance(m, str) else m for m in (new, old))
+        if new == old or new not in rule.choices:
+            continue                               # nothing switched, or a bad motion: refused later
+        keep = set(motion_fields(cls, new)) | names
+        for field_name in [k for k in node if k not in keep]:
+            del node[field_name]
 
 
 def parse_assignments(items: list[str]) -> dict:
@@ -670,16 +988,21 @@ def parse_assignments(items: list[str]) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key:
-            raise InputError(f"--set must be KEY=VALUE (e.g. topology.comm_range=2.5); got {item!r}")
+            raise InputError(f"--set must be KEY=VALUE (e.g. topology.comm_range=2.5 or obstacles[0].motion=linear); "
+                             f"got {item!r}")
         try:
             out[key.strip()] = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
             out[key.strip()] = value          # a bare word: a string
+        except ValueError as exc:             # e.g. an integer past Python's 4,300-digit limit
+            raise InputError(f"--set {key.strip()} must be a TOML value or a bare word; got {value[:40]!r}... "
+                             f"({exc})") from None
     return out
 
 
 def apply_overrides(raw: dict, overrides: dict) -> dict:
-    """Set dotted keys in a copy of a raw scenario mapping (list items by index)."""
+    """Set dotted keys in a copy of a raw scenario mapping (list items by index, as
+    ``obstacles.0.velocity`` or ``obstacles[0].velocity``)."""
     # read-only arrays (a scenario's own) are immutable: shared, not copied
     memo = {id(v): v for v in _leaves(raw) if isinstance(v, np.ndarray) and not v.flags.writeable}
     return _set_keys(copy.deepcopy(raw, memo), overrides)
@@ -699,13 +1022,14 @@ def _set_keys(raw: dict, overrides: dict) -> dict:
     """:func:`apply_overrides` in place. An array on the path of a key (``agents.positions.0``)
     becomes its nested list first; the array itself is left as it is."""
     for key, value in overrides.items():
-        parts = key.split(".")
+        parts = _dotted(key).split(".") if isinstance(key, str) else [""]
         if not all(parts):
-            raise InputError(f"override key must be dotted names like 'topology.comm_range'; got {key!r}")
+            raise InputError(f"override key must be dotted names like 'topology.comm_range' or "
+                             f"'obstacles[0].motion'; got {key!r}")
         node = raw
         for depth, part in enumerate(parts[:-1]):
             if isinstance(node, list):
-                at = _list_index(node, part, parts[: depth + 1])
+                at = _list_index(node, part, key)
             else:
                 at = part
                 node.setdefault(part, {})
@@ -716,15 +1040,16 @@ def _set_keys(raw: dict, overrides: dict) -> dict:
                 raise InputError(f"override key {key!r}: {'.'.join(parts[: depth + 1])} is not a table")
         last = parts[-1]
         if isinstance(node, list):
-            node[_list_index(node, last, parts)] = value
+            node[_list_index(node, last, key)] = value
         else:
             node[last] = value
     return raw
 
 
-def _list_index(node: list, part: str, parts: list) -> int:
+def _list_index(node: list, part: str, key: str) -> int:
     if not part.isdigit() or int(part) >= len(node):
-        raise InputError(f"override key {'.'.join(parts)!r} must index an existing item (0 to {len(node) - 1}); got {part!r}")
+        span = f"0 to {len(node) - 1}" if node else "the list is empty"
+        raise InputError(f"override key {key!r} must index an existing item ({span}); got {part!r}")
     return int(part)
 
 
@@ -734,7 +1059,8 @@ def with_overrides(scenario: Scenario, overrides: dict) -> Scenario:
 
 
 def scenario_to_dict(s: Scenario) -> dict:
-    """The resolved scenario as a plain mapping (``None`` fields left out), TOML-ready."""
+    """The resolved scenario as a plain mapping, TOML-ready: ``None`` fields and the fields
+    of other motions than a table's own are left out."""
     return _tables(s, plain=True)
 
 
@@ -745,10 +1071,11 @@ def _tables(s: Scenario, *, plain: bool) -> dict:
 
     def table(obj):
         out = {}
+        motion = getattr(obj, "motion", None)
         for f in dataclasses.fields(obj):
             v = getattr(obj, f.name)
-            if v is None:
-                continue
+            if v is None or motion not in f.metadata.get("motions", (motion,)):
+                continue                          # absent, or a field of another motion (at its default)
             out[f.name] = conv(v)
         return out
 
@@ -775,6 +1102,7 @@ def _plain_but_arrays(v):
 
 
 def dumps(s: Scenario) -> str:
-    import tomli_w
+    """The resolved scenario as TOML text, one point or arc per row (``None`` left out)."""
+    from reformation.core.files import toml_text
 
-    return tomli_w.dumps(scenario_to_dict(s))
+    return toml_text(scenario_to_dict(s))

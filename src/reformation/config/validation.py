@@ -13,7 +13,8 @@ from collections.abc import Iterable
 
 import numpy as np
 
-__all__ = ["InputError", "suggest", "check_finite_array", "validate_adjacency", "build", "check", "readonly", "is_held"]
+__all__ = ["InputError", "suggest", "check_finite_array", "validate_adjacency", "build", "check", "readonly", "is_held",
+           "describe", "described"]
 
 
 class InputError(ValueError):
@@ -22,7 +23,9 @@ class InputError(ValueError):
 
 def suggest(name: str, choices: Iterable[str]) -> str:
     """Return ``"; did you mean 'x'?"`` for the closest choice, or ``""``."""
-    match = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.5)
+    choices = list(choices)
+    match = ([c for c in choices if c.lower() == str(name).lower()]
+             or difflib.get_close_matches(name, choices, n=1, cutoff=0.5))
     return f"; did you mean '{match[0]}'?" if match else ""
 
 
@@ -116,7 +119,24 @@ def is_number(value) -> bool:
 # --- declarative field rules -------------------------------------------------------
 # A rule converts a raw (TOML / API) value and raises InputError naming the field, the
 # constraint and the value. Dataclass fields carry their rule in ``metadata["rule"]``;
-# :func:`build` reads a table into such a dataclass, rejecting unknown keys.
+# :func:`build` reads a table into such a dataclass, rejecting unknown keys. Each rule
+# also says what it accepts (:func:`describe`), which the scenario reference
+# (:mod:`reformation.config.schema`) prints.
+
+
+def described(kind: str, constraint: str):
+    """Decorator: mark a rule with what it accepts, ``kind`` (the TOML type, e.g. ``float``,
+    ``[x, y]``) and ``constraint`` (e.g. ``> 0``), as :func:`describe` reads them."""
+    def deco(rule):
+        rule.kind, rule.constraint = kind, constraint
+        return rule
+    return deco
+
+
+def describe(rule) -> tuple[str, str]:
+    """``(kind, constraint)`` of a rule made here (or marked with :func:`described`);
+    ``("", "")`` for a rule that does not say."""
+    return getattr(rule, "kind", ""), getattr(rule, "constraint", "")
 
 
 def _fail(field: str, constraint: str, value) -> InputError:
@@ -124,6 +144,9 @@ def _fail(field: str, constraint: str, value) -> InputError:
 
 
 def number(*, gt: float | None = None, ge: float | None = None, lt: float | None = None, le: float | None = None, integer: bool = False):
+    bounds = [f"{sym} {b:g}" for b, sym in ((gt, ">"), (ge, ">="), (lt, "<"), (le, "<=")) if b is not None]
+
+    @described("integer" if integer else "float", ", ".join(bounds) or ("any integer" if integer else "finite"))
     def rule(field, value):
         kind = "an integer" if integer else "a finite number"
         if integer:
@@ -139,27 +162,40 @@ def number(*, gt: float | None = None, ge: float | None = None, lt: float | None
     return rule
 
 
+@described("boolean", "true or false")
 def boolean(field, value):
     if not isinstance(value, bool):
         raise _fail(field, "true or false", value)
     return value
 
 
-def one_of(*choices: str):
+def one_of(*choices: str, aliases: dict | None = None):
+    """A string among ``choices``; ``aliases`` maps accepted synonyms to their choice (the
+    rule returns the choice, so a resolved file writes one word)."""
+    aliases = dict(aliases or {})
+    also = {c: [a for a, to in aliases.items() if to == c] for c in choices}
+    listed = ", ".join(c + (f" (or {' or '.join(also[c])})" if also[c] else "") for c in choices)
+
+    @described("string", f"one of {listed}")
     def rule(field, value):
+        if isinstance(value, str) and value in aliases:
+            return aliases[value]
         if not isinstance(value, str) or value not in choices:
             hint = suggest(value, choices) if isinstance(value, str) else ""
-            raise InputError(f"{field} must be one of {', '.join(choices)}; got {value!r}{hint}")
+            raise InputError(f"{field} must be one of {listed}; got {value!r}{hint}")
         return value
+    rule.choices, rule.aliases = choices, aliases
     return rule
 
 
+@described("string", "any string")
 def text(field, value):
     if not isinstance(value, str):
         raise _fail(field, "a string", value)
     return value
 
 
+@described("[x, y]", "two finite numbers")
 def vector2(field, value):
     if isinstance(value, (list, tuple)) and len(value) == 2 and is_number(value[0]) and is_number(value[1]):
         return (float(value[0]), float(value[1]))           # the common case, without NumPy
@@ -168,6 +204,7 @@ def vector2(field, value):
 
 
 def points(*, min_count: int = 1):
+    @described("[[x, y], ...]", f"at least {min_count} point{'s' if min_count != 1 else ''}, finite")
     def rule(field, value):
         arr = check_finite_array(field, value, shape=(None, 2))
         if arr.shape[0] < min_count:
@@ -189,6 +226,7 @@ def _finite_array(field, value, **kw) -> np.ndarray:
 def point_array(*, min_count: int = 1):
     """Like :func:`points`, but the value is kept as a read-only ``(P, 2)`` float array,
     checked vectorised (one conversion, one finiteness test)."""
+    @described("[[x, y], ...]", f"at least {min_count} point{'s' if min_count != 1 else ''}, finite")
     def rule(field, value):
         arr = _finite_array(field, value, shape=(None, 2))
         if arr.shape[0] < min_count:
@@ -198,14 +236,17 @@ def point_array(*, min_count: int = 1):
     return rule
 
 
+@described("[float, ...]", "finite")
 def float_array(field, value):
     """A 1-D finite float array, kept read-only."""
     return readonly(np.array(_finite_array(field, value, ndim=1), dtype=float))
 
 
 def optional(rule):
+    """``rule``, or ``None`` (the field left out)."""
     def wrapped(field, value):
         return None if value is None else rule(field, value)
+    wrapped.kind, wrapped.constraint = describe(rule)
     return wrapped
 
 

@@ -31,6 +31,7 @@ loop        (K,) bool    polyline loops
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -57,6 +58,15 @@ class Tracks:
     @property
     def count(self) -> int:
         return int(self.kind.shape[0])
+
+    @cached_property
+    def segments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(seg (K, W-1, 2), seg_len (K, W-1), cum (K, W))`` of the polylines, computed once:
+        the segments, their lengths and the arc length at each vertex."""
+        seg = np.diff(self.vertices, axis=1)
+        seg_len = np.linalg.norm(seg, axis=-1)
+        cum = np.concatenate([np.zeros((self.count, 1)), np.cumsum(seg_len, axis=1)], axis=1)
+        return seg, seg_len, cum
 
     @property
     def batch(self) -> int:
@@ -99,9 +109,7 @@ def make_tracks(specs: list[dict], batch: int = 1) -> Tracks:
 
 
 def _polyline(tracks: Tracks, t: float) -> tuple[np.ndarray, np.ndarray]:
-    seg = np.diff(tracks.vertices, axis=1)                      # (K, W-1, 2)
-    seg_len = np.linalg.norm(seg, axis=-1)                      # (K, W-1)
-    cum = np.concatenate([np.zeros((tracks.count, 1)), np.cumsum(seg_len, axis=1)], axis=1)
+    seg, seg_len, cum = tracks.segments                         # (K, W-1, 2), (K, W-1), (K, W)
     total = cum[:, -1]                                          # (K,)
     s = tracks.speed * np.maximum(t - tracks.start_time, 0.0)   # (B, K)
     moving = (t >= tracks.start_time) & (tracks.speed > 0)

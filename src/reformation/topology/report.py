@@ -110,21 +110,24 @@ def report_text(r: dict, label: str) -> str:
     def arcs(pairs):
         return ", ".join(f"{j}->{i}" for i, j in pairs) or "none"
 
+    def count(n, word):
+        return f"{n} {word if n == 1 else word + 's'}"
+
     def bound(x):
         return "inf" if x is None else f"{x:.6g}"
 
     lines = [
-        f"topology of {label}: {r['n_agents']} agents, root {r['root']}, {'undirected' if r['undirected'] else 'directed'}",
-        f"  fixed-root resilience : {r['fixed_root_resilience']}  (after any {r['fixed_root_resilience']} arc deletions every agent still hears agent {r['root']})",
+        f"topology of {label}: {count(r['n_agents'], 'agent')}, root {r['root']}, {'undirected' if r['undirected'] else 'directed'}",
+        f"  fixed-root resilience : {r['fixed_root_resilience']}  (after any {count(r['fixed_root_resilience'], 'arc deletion')} every agent still hears agent {r['root']})",
         f"  link resilience       : {r['link_resilience']}  (counting a broken two-way link once)",
         f"  any-root resilience   : {r['any_root_resilience']}  (some spanning tree, any root, survives)",
-        f"  weakest cut           : {len(r['min_cut'])} arcs {arcs(r['min_cut'])} cut off agents {r['cut_off']}",
+        f"  weakest cut           : {count(len(r['min_cut']), 'arc')} {arcs(r['min_cut'])} cut off agents {r['cut_off']}",
     ]
     for v in r["theorem2"]:
         verdict = "holds" if v["holds"] else f"fails (cut {arcs(v['violating_cut'])})"
         lines.append(f"  Theorem 2, n = {v['n']}     : {verdict}")
     if r["certificate"]:
-        lines.append(f"  certificate           : {len(r['certificate'])} arc-disjoint spanning arborescences from agent {r['root']} (Edmonds)")
+        lines.append(f"  certificate           : {count(len(r['certificate']), 'arc-disjoint spanning arborescence')} from agent {r['root']} (Edmonds)")
         for k, tree in enumerate(r["certificate"], 1):
             lines.append(f"    T{k}: {arcs(tree)}")
     lines.append(f"  step bound gain*dt <   {bound(r['step_bound_spectral'])} (exact, spectral); {bound(r['step_bound_gershgorin'])} (Gershgorin, sufficient)")
