@@ -16,15 +16,11 @@ import pytest
 from reformation.config.scenario import (
     LeaderConfig, ObstacleConfig, apply_overrides, builtin_names, dumps, load_scenario, scenario_to_dict,
 )
-from reformation.config.validation import InputError
+
+from errors import one_line_error
 
 
-def _message(fn, *args, **kwargs) -> str:
-    with pytest.raises(InputError) as err:
-        fn(*args, **kwargs)
-    msg = str(err.value)
-    assert "\n" not in msg, msg
-    return msg
+_message = one_line_error
 
 
 # --- static / stationary -------------------------------------------------------------------

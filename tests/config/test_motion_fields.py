@@ -17,7 +17,8 @@ from reformation.config.scenario import (
     IntruderConfig, LeaderConfig, ObstacleConfig, dumps, load_scenario, parse_scenario, scenario_to_dict,
     with_overrides,
 )
-from reformation.config.validation import InputError
+
+from errors import one_line_error
 
 BUILTINS = ["paper-broken", "paper-circular", "paper-linear"]
 
@@ -28,12 +29,7 @@ def _raw(**tables):
     return raw
 
 
-def _message(fn, *args, **kwargs) -> str:
-    with pytest.raises(InputError) as err:
-        fn(*args, **kwargs)
-    msg = str(err.value)
-    assert "\n" not in msg, msg
-    return msg
+_message = one_line_error
 
 
 # --- required fields -----------------------------------------------------------------------
