@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from reformation.core.sizes import DENSE_CHECK_MAX_AGENTS
 from reformation.core.formation import formation_error
 from reformation.metrics import MetricContext, MetricFrame
 from reformation.sim import build_model, initial_state, step
+from reformation.sim.rollout import metric_context
 
 
 @dataclass
@@ -40,15 +40,7 @@ def record(scenario, *, batch: int = 1, position_std: float = 0.0, seed: int = 0
     state = initial_state(model, start)
     rng = np.random.default_rng(s.simulation.seed)
     B, N, _ = state.positions.shape
-    protection = getattr(model.law, "protection_radius", None)
-    context = MetricContext(
-        batch=B, n_agents=N, arcs=model.arcs, link_of_arc=model.link_of_arc, n_links=len(model.link_pairs),
-        dt=model.dt, obstacle_radius=np.asarray([o.collision_radius for o in s.obstacles], float),
-        agent_radius=s.agents.collision_radius,
-        protection_radius=s.sensing.detection_radius if protection is None else protection,
-        settle_tolerance=s.metrics.settle_tolerance, restore_tolerance=s.metrics.restore_tolerance,
-        search=s.simulation.neighbor_search, n_intruders=model.intruders.count,
-        adjacency=s.adjacency_matrix() if N <= DENSE_CHECK_MAX_AGENTS else None, link_pairs=model.link_pairs)
+    context = metric_context(model, B)
     frames = []
     steps = s.simulation.steps
     for k in range(steps + 1):

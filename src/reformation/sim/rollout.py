@@ -16,7 +16,24 @@ from reformation.metrics import EpisodeTable, MetricContext, MetricFrame, Metric
 from reformation.sim.model import Model
 from reformation.sim.step import step
 
-__all__ = ["rollout", "MetricsObserver"]
+__all__ = ["rollout", "MetricsObserver", "metric_context"]
+
+
+def metric_context(model: Model, batch: int) -> MetricContext:
+    """The fixed things the metrics of ``batch`` episodes of ``model`` need; a law without a
+    protection radius counts time within ``sensing.detection_radius``."""
+    s = model.scenario
+    n = s.agents.count
+    law = model.law
+    return MetricContext(
+        batch=batch, n_agents=n, arcs=model.arcs, link_of_arc=model.link_of_arc,
+        n_links=len(model.link_pairs), dt=model.dt,
+        obstacle_radius=np.asarray([o.collision_radius for o in s.obstacles], float),
+        agent_radius=s.agents.collision_radius,
+        protection_radius=law.protection_radius if law.protection_radius is not None else s.sensing.detection_radius,
+        settle_tolerance=s.metrics.settle_tolerance, restore_tolerance=s.metrics.restore_tolerance,
+        search=s.simulation.neighbor_search, n_intruders=model.intruders.count,
+        adjacency=s.adjacency_matrix() if n <= DENSE_CHECK_MAX_AGENTS else None, link_pairs=model.link_pairs)
 
 
 class MetricsObserver:
@@ -24,19 +41,7 @@ class MetricsObserver:
     observer; ``metrics``: the metric classes or names (default: the registered set)."""
 
     def __init__(self, model: Model, batch: int, *, metrics=None):
-        s = model.scenario
-        n = s.agents.count
-        law = model.law
-        self.context = MetricContext(
-            batch=batch, n_agents=n, arcs=model.arcs, link_of_arc=model.link_of_arc,
-            n_links=len(model.link_pairs), dt=model.dt,
-            obstacle_radius=np.asarray([o.collision_radius for o in s.obstacles], float),
-            agent_radius=s.agents.collision_radius,
-            protection_radius=(law.protection_radius if law.protection_radius is not None
-                               else s.sensing.detection_radius),
-            settle_tolerance=s.metrics.settle_tolerance, restore_tolerance=s.metrics.restore_tolerance,
-            search=s.simulation.neighbor_search, n_intruders=model.intruders.count,
-            adjacency=s.adjacency_matrix() if n <= DENSE_CHECK_MAX_AGENTS else None, link_pairs=model.link_pairs)
+        self.context = metric_context(model, batch)
         self.metrics = Metrics(self.context, metrics)
         self.model = model
 
