@@ -50,7 +50,7 @@ ODD = [
     (["compare", "paper", "--seeds", "9" * 5000], "--seeds must be an integer >= 1; got '999"),
     (["compare", "paper", "--jobs", "0"], "--jobs must be an integer >= 1; got 0"),
     (["compare", "paper", "--seed", "-2"], "--seed must be an integer >= 0; got -2"),
-    (["compare", ""], "unknown suite ''"),
+    (["compare", ""], "unknown suite or scenario ''"),
     (["audit", "--samples", "-5"], "--samples must be an integer >= 1; got -5"),
     (["audit", "--samples", "0"], "--samples must be an integer >= 1; got 0"),
     (["audit", "--counterexamples", "-1"], "--counterexamples must be an integer >= 0; got -1"),

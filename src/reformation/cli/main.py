@@ -61,6 +61,8 @@ class Parser(argparse.ArgumentParser):
 def _load_plugins(modules: list[str]) -> None:
     import importlib
 
+    from reformation.config.registry import add_plugin_module
+
     for name in modules:
         try:
             if not name.strip():
@@ -68,6 +70,7 @@ def _load_plugins(modules: list[str]) -> None:
             importlib.import_module(name)
         except ImportError as exc:
             raise InputError(f"--plugin must name an importable module; got {name!r} ({exc})") from None
+        add_plugin_module(name)                     # study workers import it too
 
 
 def _commands():
@@ -76,10 +79,11 @@ def _commands():
     from reformation.cli.compare import add_compare_parser
     from reformation.cli.run import add_run_parser
     from reformation.cli.swarm import add_swarm_parser
+    from reformation.cli.sweep import add_summarize_parser, add_sweep_parser
     from reformation.cli.topology import add_scenarios_parser, add_topology_parser
 
     return (add_run_parser, add_scenarios_parser, add_topology_parser, add_swarm_parser, add_compare_parser,
-            add_audit_parser)
+            add_sweep_parser, add_summarize_parser, add_audit_parser)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from reformation.cli.common import assignments, law_help, law_spec, output_folder, summary
+from reformation.cli.common import assignments, integer, law_help, law_spec, output_folder, summary
 from reformation.config.validation import InputError
 
 __all__ = ["add_run_parser"]
@@ -35,6 +35,7 @@ def _cmd_run(args) -> int:
     base = Path(args.out) if args.out is not None else Path("results")
     targets = [base if one else base / s.name for s in scenarios]
     seen = {}
+    randomization = _randomization(args)
     for s, t in zip(scenarios, targets):
         if t in seen:
             raise InputError(f"SCENARIO names must differ: {seen[t]!r} and {s.name!r} would write to the same "
@@ -49,6 +50,11 @@ def _cmd_run(args) -> int:
         for f in folders:
             f.open()
         for s, f in zip(scenarios, folders):
+            if args.episodes is not None:
+                print(_monte_carlo(s, args.episodes, randomization, f.stage))
+                f.commit()
+                print(f"  -> {f.path}/")
+                continue
             result = simulate(s, progress=sys.stderr.isatty(), record=True)
             metrics = save_run(result, f.stage, extra_metrics=result.analysis)
             if not args.no_figures:
@@ -67,6 +73,78 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _randomization(args):
+    """``--randomize`` as a Randomization (``None`` without ``--episodes``)."""
+    from reformation.config.validation import build
+    from reformation.studies.episodes import Randomization
+
+    if args.episodes is None:
+        if args.randomize is not None:
+            raise InputError(f"--randomize needs --episodes (a Monte Carlo of that many episodes); got --randomize "
+                             f"{args.randomize!r} alone")
+        return None
+    table = {}
+    for item in (args.randomize or "").split(","):
+        if not item.strip():
+            continue
+        key, sep, value = item.partition("=")
+        try:
+            table[key.strip()] = float(value) if sep else None
+        except ValueError:
+            raise InputError(f"--randomize {key.strip()} must be a number; got {value!r}") from None
+        if not sep:
+            raise InputError(f"--randomize must be KEY=VALUE items, e.g. position_std=0.2,obstacle_velocity_std=0.02; "
+                             f"got {item!r}")
+    return build(Randomization, table, "--randomize")
+
+
+def _monte_carlo(scenario, episodes: int, randomization, folder) -> str:
+    """Run ``episodes`` of ``scenario`` as one batch, write episodes.parquet, metrics.json
+    (the aggregate) and scenario.toml into ``folder``; return the block to print."""
+    import dataclasses
+    import io
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from reformation.core.files import atomic_write_bytes
+    from reformation.outputs.save import scenario_toml
+    from reformation.studies.study import metric_arrays, run_cell
+    from reformation.studies.summary import SUMMARY_METRICS, aggregate_columns
+
+    seed = scenario.simulation.seed
+    cols = run_cell((scenario, episodes, seed, randomization))
+    table = pa.table({"episode": pa.array(range(episodes), pa.int64()), **metric_arrays(cols)})
+    buf = io.BytesIO()
+    pq.write_table(table, buf)
+    agg = aggregate_columns(cols)
+    rnd = dataclasses.asdict(randomization)
+    metrics = {"scenario": scenario.name, "law": scenario.avoidance.law, "seed": seed, "randomization": rnd, **agg}
+    atomic_write_bytes(folder / "episodes.parquet", buf.getvalue())
+    atomic_write_bytes(folder / "scenario.toml", scenario_toml(scenario).encode())
+    atomic_write_bytes(folder / "metrics.json", (json.dumps(metrics, indent=2) + "\n").encode())
+
+    def rate(name):
+        return f"{agg[name]:.3f} [{agg[name + '_low']:.3f}, {agg[name + '_high']:.3f}]"
+
+    def mean(name):
+        m, sd, n = agg[f"{name}_mean"], agg[f"{name}_std"], agg[f"{name}_n"]
+        if m is None:
+            return "- (no episode has a value)"
+        text = f"{m:.3f}" + (f" ± {sd:.3f}" if sd is not None else "")
+        return text + (f" (n={n})" if n != episodes else "")
+
+    rows = [("law", scenario.avoidance.law),
+            ("randomization", ", ".join(f"{k}={v:g}" for k, v in rnd.items() if v) or "none"),
+            ("collision rate [95% CI]", rate("collision_rate")),
+            ("restored rate [95% CI]", rate("restored_rate"))]
+    rows += [(f"{m} [{u}]" if u else m, mean(m)) for m, u in SUMMARY_METRICS]
+    width = max(len(k) for k, _ in rows)
+    head = f"== {scenario.name}: {episodes:,} episode{'s' if episodes != 1 else ''} (seed {seed}) =="
+    return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
+
+
 def add_run_parser(subparsers):
     """Register ``reformation run``; returns its parser."""
     r = subparsers.add_parser("run", help="simulate scenarios; write metrics, trajectory, resolved scenario and figures")
@@ -79,5 +157,12 @@ def add_run_parser(subparsers):
     r.add_argument("--law", metavar="SPEC",
                    help=law_help("avoidance law (keeps the parameters it shares with the scenario's law)"))
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
+    r.add_argument("--episodes", type=integer(1), metavar="B",
+                   help="a Monte Carlo: B randomised episodes in one batch; writes episodes.parquet (one row per "
+                        "episode) and the aggregate in metrics.json, no trajectory or figures")
+    r.add_argument("--randomize", metavar="KEY=VALUE,...",
+                   help="with --episodes: the perturbations, e.g. position_std=0.2,obstacle_velocity_std=0.02 "
+                        "(fields of reformation.Randomization: position_std, obstacle_position_std, "
+                        "obstacle_velocity_std)")
     r.set_defaults(func=_cmd_run)
     return r

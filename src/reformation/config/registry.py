@@ -28,7 +28,7 @@ import threading
 
 from reformation.config.validation import InputError, build, suggest
 
-__all__ = ["DYNAMICS", "LAWS", "Registry", "law_class", "law_names", "make_law", "register", "switch_law",
+__all__ = ["add_plugin_module", "plugin_modules", "DYNAMICS", "LAWS", "Registry", "law_class", "law_names", "make_law", "register", "switch_law",
            "unregister"]
 
 
@@ -222,3 +222,20 @@ def switch_law(table: dict, name: str) -> dict:
         return {"law": name}
     accepted = {f.name for f in dataclasses.fields(cls)}
     return {"law": name, **{k: v for k, v in table.items() if k in accepted}}
+
+
+# --- plugin modules ----------------------------------------------------------------------------
+
+_PLUGIN_MODULES: list[str] = []
+
+
+def add_plugin_module(name: str) -> None:
+    """Record a module imported for its registrations (``reformation --plugin``), so that
+    worker processes of a study import it too (:mod:`reformation.studies.engine`)."""
+    if name not in _PLUGIN_MODULES:
+        _PLUGIN_MODULES.append(name)
+
+
+def plugin_modules() -> tuple[str, ...]:
+    """The modules recorded by :func:`add_plugin_module`, in import order."""
+    return tuple(_PLUGIN_MODULES)

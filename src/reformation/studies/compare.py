@@ -159,9 +159,9 @@ def _job(item):
 
 def _resolve_suite(suite, seeds, seed, overrides):
     if isinstance(suite, str):
-        from reformation.studies.suites import make_suite
+        from reformation.studies.suites import suite_or_scenario
 
-        items = make_suite(suite, seeds=seeds, seed=seed)
+        items = suite_or_scenario(suite, seeds=seeds, seed=seed)
     else:
         items = list(suite)
         for item in items:
@@ -173,13 +173,15 @@ def _resolve_suite(suite, seeds, seed, overrides):
 
 
 def compare_runs(suite, laws: Sequence[str], *, seeds: int = 3, seed: int = 0, overrides: dict | None = None,
-                 own_defaults: bool = False, jobs: int = 1, progress: bool = False) -> list[dict]:
+                 own_defaults: bool = False, jobs: int = 1, scheduler: str | None = None,
+                 progress: bool = False) -> list[dict]:
     """Run every law on every scenario of ``suite``: one dict per run.
 
     Parameters
     ----------
     suite : str or list of (str, int, Scenario)
-        A name of :func:`reformation.studies.suites.suite_names`, or the output of
+        A name of :func:`reformation.studies.suites.suite_names`, a built-in scenario or a
+        scenario file (:func:`reformation.studies.suites.scenario_suite`), or the output of
         :func:`reformation.studies.suites.make_suite` (``seeds`` and ``seed`` are then ignored).
     laws : sequence of str
         ``NAME`` or ``NAME:key=value,...``; checked before anything runs.
@@ -192,7 +194,10 @@ def compare_runs(suite, laws: Sequence[str], *, seeds: int = 3, seed: int = 0, o
         Give each law only its own defaults instead of the parameters it shares by name
         with the scenario's law (see the module docstring).
     jobs : int, optional
-        Worker processes (1: run in this process).
+        Worker processes of a local Dask cluster (:mod:`reformation.studies.engine`, the
+        engine of ``reformation sweep``); 1: run in this process.
+    scheduler : str, optional
+        Address (or scheduler file) of a running Dask cluster to run on instead.
     progress : bool, optional
         A progress bar on stderr.
 
@@ -209,23 +214,29 @@ def compare_runs(suite, laws: Sequence[str], *, seeds: int = 3, seed: int = 0, o
     labels = list(dict.fromkeys(label for label, _, _ in items))
     work = [(label, k, law, law_scenario(s, law, own_defaults=own_defaults))   # validate every combination first
             for label_ in labels for law in laws for label, k, s in items if label == label_]
-    if jobs == 1:
-        iterator = map(_job, work)
-        pool = None
-    else:
-        from concurrent.futures import ProcessPoolExecutor
+    from contextlib import nullcontext
 
-        pool = ProcessPoolExecutor(max_workers=jobs)
-        iterator = pool.map(_job, work)
+    from reformation.studies.engine import cluster, unordered
+
+    if scheduler is not None and jobs != 1:
+        raise InputError(f"jobs must be left at 1 with a scheduler (its cluster has its own workers); got {jobs!r}")
+    ctx = nullcontext(None) if jobs == 1 and scheduler is None else cluster(None if scheduler else jobs, scheduler)
+    results: list = [None] * len(work)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(work), desc="compare", unit="run")
     try:
-        if progress:
-            from tqdm import tqdm
-
-            iterator = tqdm(iterator, total=len(work), desc="compare", unit="run")
-        return list(iterator)
+        with ctx as client:
+            for i, row in unordered(_job, work, client):
+                results[i] = row
+                if bar is not None:
+                    bar.update(1)
     finally:
-        if pool is not None:
-            pool.shutdown()
+        if bar is not None:
+            bar.close()
+    return results
 
 
 def _mean_std(values) -> tuple[float | None, float | None]:
@@ -264,7 +275,8 @@ def aggregate(runs: Sequence[dict]) -> list[dict]:
 
 
 def compare(suite, laws: Sequence[str] | None = None, *, seeds: int = 3, seed: int = 0, overrides: dict | None = None,
-            own_defaults: bool = False, jobs: int = 1, progress: bool = False) -> list[dict]:
+            own_defaults: bool = False, jobs: int = 1, scheduler: str | None = None,
+            progress: bool = False) -> list[dict]:
     """Run ``laws`` (default :func:`default_laws`) on ``suite`` and aggregate over seeds.
 
     :func:`compare_runs` followed by :func:`aggregate`; see those for the arguments and
@@ -278,7 +290,7 @@ def compare(suite, laws: Sequence[str] | None = None, *, seeds: int = 3, seed: i
     """
     laws = default_laws() if laws is None else laws
     return aggregate(compare_runs(suite, laws, seeds=seeds, seed=seed, overrides=overrides,
-                                  own_defaults=own_defaults, jobs=jobs, progress=progress))
+                                  own_defaults=own_defaults, jobs=jobs, scheduler=scheduler, progress=progress))
 
 
 # --- output ----------------------------------------------------------------------------

@@ -52,10 +52,11 @@ import math
 
 import numpy as np
 
-from reformation.config.scenario import Scenario, builtin_names, load_scenario, parse_scenario, scenario_to_dict
+from reformation.config.scenario import (Scenario, builtin_names, load_scenario, parse_scenario, scenario_to_dict,
+                                        with_overrides)
 from reformation.config.validation import InputError, suggest
 
-__all__ = ["suite_names", "make_suite", "PAPER_NOISE_STD"]
+__all__ = ["suite_names", "make_suite", "scenario_suite", "suite_or_scenario", "PAPER_NOISE_STD"]
 
 #: Sensing noise (m) of the ``paper`` suite's replicates with seed index > 0.
 PAPER_NOISE_STD = 0.01
@@ -119,6 +120,39 @@ def make_suite(name: str, *, seeds: int, seed: int = 0) -> list[tuple[str, int, 
     if name == "encounters":
         return [(label, k, _encounter(label, seed, k)) for label in _ENCOUNTER_KINDS for k in range(seeds)]
     return [("crowd", k, _crowd(seed, k)) for k in range(seeds)]
+
+
+def scenario_suite(scenario: Scenario, *, seeds: int, seed: int = 0) -> list[tuple[str, int, Scenario]]:
+    """A suite of one scenario (a built-in or the user's own): label ``scenario.name``.
+
+    Replicate 0 is the scenario as given; replicate ``k > 0`` differs only in
+    ``simulation.seed`` (drawn from ``default_rng([seed, 0, k])``), so the replicates of a
+    scenario without runtime randomness (sensing noise, missed samples, packet loss) are
+    the same run, with a spread of 0. For perturbed initial conditions, use a study
+    (``reformation sweep``, ``[study.randomization]``) or ``run --episodes``.
+    """
+    seeds = _check_int("seeds", seeds, 1)
+    seed = _check_int("seed", seed, 0)
+    return [(scenario.name, k, scenario if k == 0 else
+             with_overrides(scenario, {"simulation.seed": _sim_seed(_rng(seed, 0, k))})) for k in range(seeds)]
+
+
+def suite_or_scenario(name: str, *, seeds: int, seed: int = 0) -> list[tuple[str, int, Scenario]]:
+    """:func:`make_suite` for a suite name, else :func:`scenario_suite` of the built-in
+    scenario or scenario file ``name``."""
+    if name in _SUITE_IDS:
+        return make_suite(name, seeds=seeds, seed=seed)
+    try:
+        if not isinstance(name, str) or not name.strip():
+            raise InputError("unknown scenario")
+        scenario = load_scenario(name)
+    except InputError as exc:
+        if str(exc).startswith("unknown scenario"):
+            hint = suggest(str(name), [*_SUITE_IDS, *builtin_names()])
+            raise InputError(f"unknown suite or scenario {name!r}{hint} (suites: {', '.join(_SUITE_IDS)}; "
+                             f"scenarios: {', '.join(builtin_names())}; or a .toml path)") from None
+        raise
+    return scenario_suite(scenario, seeds=seeds, seed=seed)
 
 
 # --- paper -----------------------------------------------------------------------------
