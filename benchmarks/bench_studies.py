@@ -19,8 +19,12 @@ in-process loop) and the writer alone (rows per second into Parquet).
 
 from __future__ import annotations
 
-import argparse
 import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")      # before NumPy loads: one thread per process, as a Dask worker
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
 import re
 import sys
 import tempfile
@@ -76,7 +80,9 @@ def throughput(cells_per_law: int, episodes: int) -> tuple[list[tuple], dict]:
                 start = time.perf_counter() - t_start
                 t, _ = _timed(lambda: sweep(study, Path(tmp) / f"dask{w}", client=client))
             rows.append((f"Dask, {w} worker{'s' if w > 1 else ''} (sweep)", t, start))
-    return rows, {"cells": len(study), "episodes": episodes, "agent_steps": agent_steps}
+        size = sum(p.stat().st_size for p in (Path(tmp) / "dask2" / "results.parquet").glob("part-*.parquet"))
+    return rows, {"cells": len(study), "episodes": episodes, "agent_steps": agent_steps,
+                  "bytes_per_row": size / (len(study) * episodes)}
 
 
 def overhead(n_cells: int = 200) -> dict:
@@ -104,10 +110,8 @@ def writer_rate(cells: int = 400, episodes: int = 250) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         w = _Writer(Path(tmp), flush_rows=50_000, flush_seconds=1e9)
         t, _ = _timed(lambda: ([w.add(tb) for tb in tables], w.flush()))
-        size = sum(p.stat().st_size for p in Path(tmp).glob("part-*.parquet"))
     rows = cells * episodes
-    return {"rows": rows, "seconds": t, "rate": rows / t, "bytes_per_row": size / rows,
-            "columns": tables[0].num_columns}
+    return {"rows": rows, "seconds": t, "rate": rows / t, "columns": tables[0].num_columns}
 
 
 def run(cells_per_law: int = 16, episodes: int = 8) -> str:
@@ -131,7 +135,8 @@ def run(cells_per_law: int = 16, episodes: int = 8) -> str:
               f"{o['dask_ms'] - o['loop_ms']:.1f} ms of scheduling, transfer and bookkeeping per task.\n"]
     wr = writer_rate()
     lines += [f"Writer alone: {wr['rows']:,} rows ({wr['columns']} columns) into Parquet in {wr['seconds']:.2f} s, "
-              f"**{wr['rate']:,.0f} rows/s**, {wr['bytes_per_row']:.0f} bytes a row on disk.\n"]
+              f"**{wr['rate']:,.0f} rows/s** (the rows repeat one cell's, so this is the writer's cost, not "
+              f"compression's). The study above's dataset: {info['bytes_per_row']:.0f} bytes a row on disk.\n"]
     return f"Measured {time.strftime('%Y-%m-%d')} on {machine()} by `python benchmarks/bench_studies.py`.\n\n" + \
         "\n".join(lines)
 
@@ -154,5 +159,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
     main()

@@ -170,8 +170,11 @@ def _parts(folder: Path) -> list[str]:
     return sorted(p.name for p in res.glob("part-*.parquet")) if res.is_dir() else []
 
 
-def test_ctrl_c_leaves_complete_cells_and_a_rerun_completes_the_same_dataset(serial, tmp_path):
-    study = study_file(tmp_path, duration=40.0)
+def test_ctrl_c_leaves_complete_cells_and_a_rerun_completes_the_same_dataset(tmp_path):
+    """16 full-length cells (about 0.5 s each on two workers, 4 s in all); SIGINT as soon as the
+    first part file is there (rows are flushed every 2 s)."""
+    study = tmp_path / "study.toml"
+    study.write_text(STUDY.format(duration=150.0).replace("[0.4, 0.8]", "[0.3, 0.4, 0.6, 0.8]"))
     out = tmp_path / "out"
     proc = subprocess.Popen([str(BIN / "reformation"), "sweep", str(study), "--out", str(out), "--workers", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
@@ -184,7 +187,7 @@ def test_ctrl_c_leaves_complete_cells_and_a_rerun_completes_the_same_dataset(ser
     assert proc.returncode == 130
     assert err.decode().strip() == "reformation: interrupted"              # one line, no worker tracebacks
     partial = done_cells(out)
-    assert 0 < len(partial) < 8 and set(partial.values()) == {3}
+    assert 0 < len(partial) < 16 and set(partial.values()) == {3}
     assert not [p for p in (out / "results.parquet").iterdir() if p.name.startswith(".")]
     rerun = subprocess.run([str(BIN / "reformation"), "sweep", str(study), "--out", str(out), "--workers", "2"],
                            capture_output=True, text=True, timeout=120)
@@ -253,3 +256,24 @@ def test_an_interrupt_writes_the_cells_that_finished(tmp_path):
         sweep(study_file(tmp_path), tmp_path / "out", workers=0, on_cell=stop, flush_seconds=1e9)
     assert done_cells(tmp_path / "out") == {0: 3, 1: 3, 2: 3}
     assert sweep(study_file(tmp_path), tmp_path / "out", workers=0).skipped == 3
+
+
+def test_plugin_modules_are_imported_on_every_worker(tmp_path):
+    """A metric registered by --plugin: without the worker plugin the workers would not have it,
+    and the dataset would lack its column."""
+    (tmp_path / "my_metrics.py").write_text(
+        "import reformation as rf\nfrom user_plugins.peak_speed import PeakSpeed\nrf.register_metric(PeakSpeed)\n")
+    tests = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), str(tests), os.environ.get("PYTHONPATH", "")])}
+    run = subprocess.run([sys.executable, "-m", "reformation.cli", "--plugin", "my_metrics", "sweep",
+                          str(study_file(tmp_path)), "--out", str(tmp_path / "out"), "--workers", "2"],
+                         capture_output=True, text=True, env=env, timeout=180)
+    assert run.returncode == 0, run.stderr
+    table = read_results(tmp_path / "out")
+    assert "peak_speed" in table.column_names and table.column("peak_speed").null_count == 0
+
+
+def test_the_progress_bar_counts_cells(tmp_path, capsys):
+    sweep(study_file(tmp_path), tmp_path / "out", workers=0, progress=True)
+    err = capsys.readouterr().err
+    assert "sweep" in err and "8/8" in err and "cell/s" in err

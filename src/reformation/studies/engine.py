@@ -100,9 +100,7 @@ def cluster(workers: int | None = None, scheduler: str | None = None, *, quiet: 
     quiet : bool
         Keep Dask's log messages below errors (a command line prints one line per event).
     """
-    from dask.distributed import Client, LocalCluster
-
-    from reformation.config.registry import plugin_modules
+    import dask
 
     if scheduler is not None and workers is not None:
         raise InputError(f"workers must be left out with a scheduler (its cluster has its own); got {workers!r}")
@@ -115,6 +113,24 @@ def cluster(workers: int | None = None, scheduler: str | None = None, *, quiet: 
         for name in ("distributed", "distributed.nanny", "distributed.scheduler", "distributed.worker",
                      "distributed.core", "distributed.comm"):
             logging.getLogger(name).setLevel(logging.ERROR)
+    with dask.config.set(_LOCAL_CONFIG if scheduler is None else {}):
+        yield from _open(workers, scheduler, quiet)
+
+
+#: Set while a local cluster is open (its workers, restarted ones too, read it): the
+#: workers' statistical profiler and the 20 ms event-loop tick take the GIL often enough to
+#: slow a cell's NumPy by 10-15 % on this machine (benchmarks/bench_studies.py); a study
+#: needs neither.
+_LOCAL_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.admin.tick.interval": "1s",
+                 "distributed.admin.system-monitor.interval": "5s"}
+
+
+def _open(workers, scheduler, quiet):
+    import dask
+    from dask.distributed import Client, LocalCluster
+
+    from reformation.config.registry import plugin_modules
+
     local = None
     try:
         if scheduler is not None:
@@ -123,8 +139,6 @@ def cluster(workers: int | None = None, scheduler: str | None = None, *, quiet: 
                                  f"got {scheduler!r}")
             kind = "scheduler_file" if scheduler.endswith(".json") else "address"
             try:
-                import dask
-
                 client = Client(**{kind: scheduler}, timeout=dask.config.get("distributed.comm.timeouts.connect"))
             except (OSError, TimeoutError, ValueError) as exc:
                 raise InputError(f"--scheduler {scheduler!r}: cannot reach a Dask scheduler there ({exc})") from None
