@@ -87,6 +87,11 @@ def _measure(obstacle_pos, episode, obstacle, noise_std, rng, missed_probability
     return measured, missed
 
 
+def _times(t):
+    """``t`` as it broadcasts against ``(B, N, M)``: a float, or ``(B,)`` per-episode times."""
+    return t if np.ndim(t) == 0 else np.asarray(t, float)[:, None, None]
+
+
 def sample(
     state: SensingState,
     agent_pos: np.ndarray,
@@ -107,6 +112,7 @@ def sample(
     missed = np.zeros(in_range.shape, bool)
     missed[in_range] = missed_pairs
     seen = in_range & ~missed
+    t = _times(t)
     elapsed = t - state.sample_time
     have_prev = (state.count >= 1) & seen & (elapsed > 0)
     fresh = np.divide(measured - state.sample_pos, elapsed[..., None], out=np.zeros(measured.shape),
@@ -121,7 +127,7 @@ def sample(
 def perceive(state: SensingState, t: float) -> Perception:
     """Estimated obstacles between samples: last sample advanced by the velocity estimate."""
     known = state.count >= 2
-    position = state.sample_pos + state.velocity * (t - state.sample_time)[..., None]
+    position = state.sample_pos + state.velocity * (_times(t) - state.sample_time)[..., None]
     return Perception(position=position, velocity=state.velocity, known=known)
 
 

@@ -108,8 +108,14 @@ def make_tracks(specs: list[dict], batch: int = 1) -> Tracks:
     )
 
 
-def _polyline(tracks: Tracks, t: float) -> tuple[np.ndarray, np.ndarray]:
+def _clock(t):
+    """``t`` as it broadcasts against ``(B, K)`` arrays: a float, or ``(B,)`` times as ``(B, 1)``."""
+    return t if np.ndim(t) == 0 else np.asarray(t, float)[:, None]
+
+
+def _polyline(tracks: Tracks, t) -> tuple[np.ndarray, np.ndarray]:
     seg, seg_len, cum = tracks.segments                         # (K, W-1, 2), (K, W-1), (K, W)
+    t = _clock(t)
     total = cum[:, -1]                                          # (K,)
     s = tracks.speed * np.maximum(t - tracks.start_time, 0.0)   # (B, K)
     moving = (t >= tracks.start_time) & (tracks.speed > 0)
@@ -128,10 +134,19 @@ def _polyline(tracks: Tracks, t: float) -> tuple[np.ndarray, np.ndarray]:
     return pos, vel
 
 
-def evaluate(tracks: Tracks, t: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact position and velocity of every track at time ``t``: two ``(B, K, 2)`` arrays."""
-    pos = np.array(tracks.origin)                           # static
+def evaluate(tracks: Tracks, t) -> tuple[np.ndarray, np.ndarray]:
+    """Exact position and velocity of every track at time ``t``: two ``(B, K, 2)`` arrays.
+
+    ``t`` is one time for every episode, or ``(B,)`` times, one per episode (episodes on
+    their own clocks, as a vector environment's after an autoreset); tracks of batch 1 are
+    then evaluated at each of the ``B`` times."""
+    if np.ndim(t) == 0:
+        pos = np.array(tracks.origin)                       # static
+    else:
+        pos = np.broadcast_to(tracks.origin, (len(t),) + tracks.origin.shape[1:]).copy()
     vel = np.zeros_like(pos)
+    t_all = t
+    t = _clock(t)
     present = set(tracks.kind.tolist())                     # evaluate only the kinds in use
     if LINEAR in present:
         sel = tracks.kind == LINEAR
@@ -146,7 +161,7 @@ def evaluate(tracks: Tracks, t: float) -> tuple[np.ndarray, np.ndarray]:
         vel[:, sel] = (rho * tracks.omega[:, sel][..., None]) * np.concatenate([-np.sin(angle), np.cos(angle)], axis=-1)
     if POLYLINE in present:
         sel = tracks.kind == POLYLINE
-        poly_pos, poly_vel = _polyline(tracks, t)
+        poly_pos, poly_vel = _polyline(tracks, t_all)
         pos[:, sel] = poly_pos[:, sel]
         vel[:, sel] = poly_vel[:, sel]
     return pos, vel

@@ -39,7 +39,7 @@ from reformation.dynamics.base import DynamicsState
 from reformation.sim.model import Model, SimState
 
 __all__ = ["StepInfo", "step", "obstacles_stage", "links_stage", "sensing_stage", "communication_stage",
-           "consensus_stage", "leader_stage", "avoidance_stage", "dynamics_stage"]
+           "consensus_stage", "leader_stage", "avoidance_stage", "dynamics_stage", "where_episodes"]
 
 
 @dataclass(frozen=True)
@@ -81,13 +81,17 @@ def sensing_stage(state: SimState, model: Model, rng, t: float, obs_pos: np.ndar
         return sens, sensing_mod.oracle_pairs(p, obs_pos, obs_vel, detection_radius=R, search="tree")
     if s.sensing.mode == "oracle":
         return sens, sensing_mod.oracle(p, obs_pos, obs_vel, detection_radius=R)
-    if state.k % model.sample_every == 0:
+    due = state.k % model.sample_every == 0          # one clock, or (B,) clocks of their own
+    if np.any(due):
         kw = dict(detection_radius=R, noise_std=s.sensing.noise_std, rng=rng,
                   missed_probability=s.faults.missed_sample_probability)
         if model.pair_sensing:
+            if np.ndim(t):
+                raise ValueError("per-episode clocks need dense sensing (neighbor_search = 'dense')")
             sens = sensing_mod.sample_pairs(sens, p, obs_pos, t, search="tree", **kw)
         else:
-            sens = sensing_mod.sample(sens, p, obs_pos, t, **kw)
+            new = sensing_mod.sample(sens, p, obs_pos, t, **kw)
+            sens = new if np.all(due) else where_episodes(due, new, sens)
     return sens, (sensing_mod.perceive_pairs if model.pair_sensing else sensing_mod.perceive)(sens, t)
 
 
@@ -96,7 +100,7 @@ def communication_stage(state: SimState, model: Model, rng, t: float, up: np.nda
     deliver, and what (``received`` ``None``: every active arc delivers ``xi_j(k)``)."""
     p = state.positions
     xi = p - model.offsets[None]
-    transmitting = np.broadcast_to(t < model.stop_transmitting_time, p.shape[:2])
+    transmitting = np.broadcast_to(_per_episode(t) < model.stop_transmitting_time, p.shape[:2])
     if model.ideal_links:            # no loss, delay or silent sender: every arc in range delivers xi_j(k)
         nothing = np.zeros_like(up)
         return state.comm, up, None, nothing, nothing, transmitting
@@ -148,32 +152,54 @@ def dynamics_stage(state: SimState, model: Model, t: float, desired: np.ndarray)
     """``(next body, applied velocity (B, N, 2))``: the desired velocity through the dynamics;
     an agent that has stopped moving (``failures``) keeps its place, with zero velocity."""
     dyn = model.dynamics
-    stopped = t >= model.stop_moving_time                               # (N,)
+    stopped = np.atleast_2d(_per_episode(t) >= model.stop_moving_time)    # (1, N), or (B, N) on own clocks
     if stopped.any():
-        desired = np.where(stopped[None, :, None], 0.0, desired)
+        desired = np.where(stopped[..., None], 0.0, desired)
     body, velocity = dyn.integrate(state.body, dyn.command(state.body, desired), model.dt)
     if stopped.any():
         body = _hold(body, state.body, stopped)
-        velocity = np.where(stopped[None, :, None], 0.0, velocity)
+        velocity = np.where(stopped[..., None], 0.0, velocity)
     return body, velocity
 
 
+def _per_episode(t):
+    """``t`` as it broadcasts against ``(B, N)``: a float, or ``(B,)`` per-episode times."""
+    return t if np.ndim(t) == 0 else np.asarray(t, float)[:, None]
+
+
+def where_episodes(mask: np.ndarray, new, old):
+    """The state dataclass ``new`` in the episodes of ``mask`` (B,), ``old`` elsewhere: every
+    array field with the batch axis first is merged row by row; other fields come from ``new``."""
+    B = len(mask)
+    out = {}
+    for f in dataclasses.fields(new):
+        a, b = getattr(new, f.name), getattr(old, f.name)
+        if isinstance(a, np.ndarray) and a.ndim >= 1 and a.shape[0] == B and np.shape(b) == a.shape:
+            out[f.name] = np.where(mask.reshape((B,) + (1,) * (a.ndim - 1)), a, b)
+        else:
+            out[f.name] = a
+    return dataclasses.replace(new, **out)
+
+
 def _hold(body: DynamicsState, before: DynamicsState, stopped: np.ndarray) -> DynamicsState:
-    """``body`` with the ``stopped`` agents (N,) put back where they were, at rest."""
-    keep = {"positions": np.where(stopped[None, :, None], before.positions, body.positions)}
+    """``body`` with the ``stopped`` agents ((1 or B), N) put back where they were, at rest."""
+    keep = {"positions": np.where(stopped[..., None], before.positions, body.positions)}
     if body.headings is not None:
-        keep["headings"] = np.where(stopped[None], before.headings, body.headings)
+        keep["headings"] = np.where(stopped, before.headings, body.headings)
     if body.velocities is not None:
-        keep["velocities"] = np.where(stopped[None, :, None], 0.0, body.velocities)
+        keep["velocities"] = np.where(stopped[..., None], 0.0, body.velocities)
     return dataclasses.replace(body, **keep)
 
 
 def step(state: SimState, model: Model, rng: np.random.Generator, *,
-         action: np.ndarray | None = None) -> tuple[SimState, StepInfo]:
+         action: np.ndarray | None = None, replace: bool = False) -> tuple[SimState, StepInfo]:
     """Advance one step; returns the next state and what was computed at this one.
 
     ``action`` ``(B, N, 2)``, optional: a velocity added to ``nominal + u_obs`` before the
-    dynamics (the slot of a learning agent's correction).
+    dynamics (the slot of a learning agent's correction); with ``replace``, the whole
+    desired velocity instead (nominal and avoidance are still computed, for the record).
+    ``state.k`` is one step count for the batch, or ``(B,)`` counts: episodes on clocks of
+    their own (a vector environment after an autoreset), each at ``t = k_b dt``.
     """
     t = state.k * model.dt
     obs_pos, obs_vel = obstacles_stage(model, t)
@@ -183,7 +209,7 @@ def step(state: SimState, model: Model, rng: np.random.Generator, *,
     u_form, admitted_extra = consensus_stage(state, model, t, active, received, transmitting)
     nominal = leader_stage(state, model, t, u_form)
     u_obs, infeasible = avoidance_stage(state, model, nominal, perception)
-    desired = nominal + u_obs if action is None else nominal + u_obs + action
+    desired = nominal + u_obs if action is None else action if replace else nominal + u_obs + action
     body, velocity = dynamics_stage(state, model, t, desired)
     nxt = SimState(k=state.k + 1, body=body, links=links, sensing=sens, comm=comm)
     info = StepInfo(t=t, obstacle_pos=obs_pos, obstacle_vel=obs_vel, up=links.up, nominal=nominal,
