@@ -14,7 +14,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import re
 import sys
 import time
 from pathlib import Path
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine  # noqa: E402
+from common import machine, write_block  # noqa: E402
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "envs.md"
 BEGIN, END = "<!-- bench_envs: begin -->", "<!-- bench_envs: end -->"
@@ -69,11 +68,7 @@ def main() -> None:
     text = run()
     print(text)
     if args.write:
-        doc = DOC.read_text()
-        new, n = re.subn(re.escape(BEGIN) + r".*?" + re.escape(END), lambda m: f"{BEGIN}\n{text}{END}", doc, flags=re.S)
-        if n != 1:
-            raise SystemExit(f"{DOC}: markers not found")
-        DOC.write_text(new)
+        write_block(DOC, BEGIN, END, text)
 
 
 if __name__ == "__main__":

@@ -25,7 +25,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")      # before NumPy loads: one thr
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
-import re
 import sys
 import tempfile
 import time
@@ -33,7 +32,7 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine  # noqa: E402
+from common import machine, write_block  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "studies.md"
@@ -150,12 +149,7 @@ def main() -> None:
     text = run(args.cells, args.episodes)
     print(text)
     if args.write:
-        doc = DOC.read_text()
-        block = f"{BEGIN}\n{text}\n{END}"
-        new, n = re.subn(re.escape(BEGIN) + r".*?" + re.escape(END), lambda m: block, doc, flags=re.S)
-        if n != 1:
-            raise SystemExit(f"{DOC}: markers {BEGIN} ... {END} not found")
-        DOC.write_text(new)
+        write_block(DOC, BEGIN, END, text)
 
 
 if __name__ == "__main__":

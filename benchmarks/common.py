@@ -49,3 +49,20 @@ def table(header: list[str], rows: list[list]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def write_block(doc, begin: str, end: str, text: str, *, heading: str | None = None) -> None:
+    """Replace what lies between the markers ``begin`` and ``end`` in the file ``doc`` with
+    ``text`` (the markers stay); without them, append the block (under ``heading`` if given)."""
+    import re
+    from pathlib import Path
+
+    doc = Path(doc)
+    content = doc.read_text()
+    block = f"{begin}\n{text.rstrip(chr(10))}\n{end}"
+    new, n = re.subn(re.escape(begin) + r".*?" + re.escape(end), lambda m: block, content, flags=re.S)
+    if n != 1:
+        if heading is None:
+            raise SystemExit(f"{doc}: markers {begin} ... {end} not found")
+        new = content.rstrip("\n") + f"\n\n{heading}\n\n{block}\n"
+    doc.write_text(new)

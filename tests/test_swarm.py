@@ -95,10 +95,11 @@ def test_large_swarm_checks_are_sparse():
     cut = [a for a in s.formation.arcs if a[0] != 1100]   # nobody sends to agent 1100
     with pytest.raises(InputError, match=r"no path to 1 agents, first \[1100\]"):
         build_model(with_overrides(s, {"formation.arcs": cut}))
-    # in-degree 6 (interior lattice agents): Gershgorin needs gain * dt < 1/6
-    with pytest.raises(InputError, match=r"Gershgorin bound 1 / max in-degree"):
-        build_model(with_overrides(s, {"formation.gain": 4.0}))
-    build_model(with_overrides(s, {"formation.gain": 3.3}))        # 3.3 * 0.05 = 0.165 < 1/6
+    # symmetric but for the leader's arcs: the exact bound 2 / lambda_max = 0.2227 (sparse), not
+    # Gershgorin's 1/6, which would refuse the stable gain 4 (4 * 0.05 = 0.2)
+    build_model(with_overrides(s, {"formation.gain": 4.0}))
+    with pytest.raises(InputError, match=r"exact spectral bound 2 / lambda_max, sparse Lanczos solve"):
+        build_model(with_overrides(s, {"formation.gain": 4.5}))     # 0.225
 
 
 @pytest.mark.parametrize("law", ["paper", "corrected", "apf", "cbf", "orca"])

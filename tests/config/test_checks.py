@@ -22,7 +22,11 @@ def test_check_formation_returns_what_it_computed():
     s = load_scenario("paper-linear")
     got = check_formation(s)
     assert got == {"step_bound": step_bound_spectral(s.formation.matrix, 4), "step_bound_kind": "spectral"}
-    assert check_formation(lattice_swarm(1100, 0)) == {"step_bound": 1 / 6, "step_bound_kind": "gershgorin"}
+    swarm = lattice_swarm(1100, 0)                 # symmetric but for the leader's arcs: exact, sparse
+    got = check_formation(swarm)
+    assert got["step_bound_kind"] == "spectral"
+    assert got["step_bound"] == pytest.approx(step_bound_spectral(swarm.adjacency_matrix(), swarm.agents.leader_index),
+                                              rel=1e-9)
     single = load_scenario("paper-linear", {"agents.positions": [[0.0, 0.0]], "agents.offsets": [[0.0, 0.0]],
                                             "agents.headings": [0.0], "agents.leader": 1, "formation.adjacency": [[0]],
                                             "leader.goal": [1.0, 1.0]})
@@ -46,13 +50,34 @@ def test_graph_errors_come_from_build_model_not_from_loading(override, message):
 
 
 def test_sparse_messages():
+    """A symmetric swarm gets the exact bound (sparse Lanczos), checked against the dense
+    eigen-solve; Gershgorin's 1/6 would have refused gain 4 (h = 0.2), which is stable."""
+    from reformation.topology.resilience import step_bound_spectral
+
     s = lattice_swarm(1100, 0)
+    exact = step_bound_spectral(s.adjacency_matrix(), s.agents.leader_index)     # dense, 1100 x 1100
+    assert 0.2 < exact < 0.25 and 1 / 6 < 0.2
+    got = check_formation(load_scenario_like(s, {"formation.gain": 4.0}))
+    assert got["step_bound_kind"] == "spectral" and got["step_bound"] == pytest.approx(exact, rel=1e-9)
+    gain = round(1.01 * exact / 0.05, 3)
     with pytest.raises(InputError) as err:
-        check_formation(load_scenario_like(s, {"formation.gain": 4.0}))
+        check_formation(load_scenario_like(s, {"formation.gain": gain}))
+    assert str(err.value).startswith(f"formation.gain * simulation.dt must be < {exact:.6g} (exact spectral bound "
+                                     "2 / lambda_max, sparse Lanczos solve)")
+
+
+def test_sparse_messages_directed():
+    """One arc made one-way: no exact sparse bound for a directed graph, Gershgorin's instead."""
+    s = lattice_swarm(1100, 0)
+    arcs = s.formation.arc_array()
+    keep = ~((arcs[:, 0] == arcs[-1, 1]) & (arcs[:, 1] == arcs[-1, 0]))        # drop the reverse of the last arc
+    d = load_scenario_like(s, {"formation.arcs": (arcs[keep] + 1).tolist(), "formation.gain": 4.0})
+    with pytest.raises(InputError) as err:
+        check_formation(d)
     assert str(err.value) == ("formation.gain * simulation.dt must be < 0.166667 (Gershgorin bound 1 / max in-degree, "
-                              "used above 1000 agents) for a stable Euler step; got 4.0 * 0.05 = 0.2 (set "
-                              "simulation.allow_unstable = true to run it anyway)")
-    assert check_formation(load_scenario_like(s, {"formation.gain": 4.0, "simulation.allow_unstable": True}))
+                              "used for a directed graph above 1000 agents) for a stable Euler step; got 4.0 * 0.05 = 0.2 "
+                              "(set simulation.allow_unstable = true to run it anyway)")
+    assert check_formation(load_scenario_like(d, {"simulation.allow_unstable": True}))
 
 
 def load_scenario_like(s, overrides):

@@ -2,9 +2,11 @@
 
 ``reformation run SCENARIO... [--out DIR] [--set KEY=VALUE]... [--law SPEC] [--no-figures]``
 ``reformation scenarios``
-``reformation topology INPUT [--root K] [--json]``
+``reformation topology INPUT [--format F] [--root K] [--json]``
 ``reformation swarm --agents N --obstacles M [--episodes B] [--duration T] [--law SPEC] [--out DIR]``
-``reformation compare SUITE [--laws SPECS] [--seeds N] [--out DIR]``
+``reformation compare SUITE|SCENARIO [--laws SPECS] [--seeds N] [--jobs J | --scheduler ADDRESS] [--out DIR]``
+``reformation sweep STUDY.toml --out DIR [--workers N | --scheduler ADDRESS] [--force]``
+``reformation summarize DIR [--format png,pdf,svg]``
 ``reformation audit [--laws SPECS] [--samples N] [--closed-loop N]``
 
 One module per command (``cli/run.py``, ``cli/swarm.py``, ``cli/compare.py``,

@@ -1,56 +1,85 @@
-"""``reformation topology INPUT [--root K] [--json]`` and ``reformation scenarios``."""
+"""``reformation topology INPUT [--format F] [--root K] [--json]`` and ``reformation scenarios``."""
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
 from reformation.cli.common import integer
-from reformation.config.validation import InputError
+from reformation.config.validation import InputError, suggest
 
 __all__ = ["add_topology_parser", "add_scenarios_parser"]
 
 _INPUT = "INPUT must be a built-in scenario, a .toml scenario or an adjacency matrix file"
 
+_FORMATS_HELP = """\
+graph files (INPUT that is not a scenario; --format, else the extension decides):
+  matrix    .txt .csv .mat .adj or none: rows of 0/1, a_ij = 1 when agent j sends
+            to agent i (a row lists what an agent hears); spaces or commas; # comments
+  edgelist  .edges .edgelist .el: one arc 'u v' per line, meaning u SENDS TO v
+            (u -> v, the entry a_vu: the opposite order of a_ij); agents numbered
+            from 1; a third column is a weight and must be 1; a repeated line is one
+            arc; '# agents: N' declares N agents (for isolated ones), else N is the
+            largest agent number
+  adjlist   .adjlist: 'u v1 v2 ...' per line, u sends to each v (networkx's adjlist)
+  graphml   .graphml, read by networkx; undirected edges give both arcs
+  gml       .gml, read by networkx; undirected edges give both arcs
+GraphML and GML nodes 1..N are the agent numbers; other labels are numbered 1..N in
+sorted order. Weighted graphs (a weight other than 1) and self loops are refused.
+A file with a matrix extension (or none) that starts with '<?xml' or '<graphml' is
+read as GraphML, one that starts with 'graph [' as GML.
 
-def _read_matrix(path: Path):
-    import numpy as np
+examples:
+  reformation topology paper-linear
+  reformation topology ring.edges --root 2
+  reformation topology links.txt --format edgelist --json
+"""
 
-    if not path.is_file():
-        raise InputError(f"{_INPUT}; got {str(path)!r}")
+
+def _format(text: str) -> str:
+    """argparse type of ``--format``: one of the graph formats."""
+    from reformation.topology.formats import _check_format
+
     try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{_INPUT} that can be read; got {str(path)!r} ({getattr(exc, 'strerror', None) or exc})") from None
-    rows = [line.replace(",", " ").split() for line in text.splitlines()]
-    rows = [r for r in rows if r and not r[0].startswith("#")]
-    try:
-        mat = [[float(x) for x in r] for r in rows]
-    except ValueError as exc:
-        raise InputError(f"adjacency file {str(path)!r} must hold rows of 0/1 numbers; {exc}") from None
-    if len({len(r) for r in mat}) > 1:
-        raise InputError(f"adjacency file {str(path)!r} must have rows of equal length; got lengths {[len(r) for r in mat]}")
-    return np.asarray(mat)
+        return _check_format(text)
+    except InputError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("format ")) from None
+
+
+def _renumbered(names: tuple[str, ...]) -> str:
+    shown = ", ".join(f"{a} = {x!r}" for a, x in enumerate(names[:10], 1))
+    more = f" and {len(names) - 10} more" if len(names) > 10 else ""
+    return f"  agents                : node labels numbered in sorted order: {shown}{more}"
 
 
 def _cmd_topology(args) -> int:
     from reformation.config.scenario import builtin_names, load_scenario
-    from reformation.topology.report import report_text, topology_report
+    from reformation.topology.formats import read_graph
+    from reformation.topology.formats import Graph
+    from reformation.topology.report import graph_report, report_text
 
     src = args.input
     if not src.strip():
         raise InputError(f"{_INPUT}; got {src!r}")
-    if src in builtin_names() or src.endswith(".toml"):
+    names = None
+    if args.format is None and (src in builtin_names() or src.endswith(".toml")):
         s = load_scenario(src)
-        A, default_root, label = s.adjacency_matrix(), s.agents.leader, s.name
+        graph, default_root, label = Graph(s.agents.count, s.formation.arc_array(), label=s.name), s.agents.leader, s.name
     else:
-        A, default_root, label = _read_matrix(Path(src)), 1, src
+        if not Path(src).exists():
+            raise InputError(f"{_INPUT}; got {src!r}{suggest(src, builtin_names()) if args.format is None else ''}")
+        graph = read_graph(src, args.format)
+        default_root, label, names = 1, graph.label, graph.names
     root = args.root if args.root is not None else default_root
-    report = topology_report(A, root)
+    report = graph_report(graph, root)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(report_text(report, label))
+        lines = report_text(report, label).split("\n")
+        if names is not None:                       # which node each agent number is, under the title
+            lines.insert(1, _renumbered(names))
+        print("\n".join(lines))
     return 0
 
 
@@ -73,8 +102,14 @@ def add_scenarios_parser(subparsers):
 
 def add_topology_parser(subparsers):
     """Register ``reformation topology``; returns its parser."""
-    t = subparsers.add_parser("topology", help="Theorem 2 resilience analysis of a formation graph")
-    t.add_argument("input", help="scenario (built-in name or TOML path) or adjacency matrix file (rows of 0/1)")
+    t = subparsers.add_parser("topology", help="Theorem 2 resilience analysis of a formation graph",
+                              description="Theorem 2 resilience of a communication graph: how many broken arcs\n"
+                                          "it takes before some agent stops hearing the root (docs/topology.md).",
+                              epilog=_FORMATS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    t.add_argument("input", help="a scenario (built-in name or TOML path) or a graph file (formats below)")
+    t.add_argument("--format", type=_format, metavar="{matrix,edgelist,adjlist,graphml,gml}",
+                   help="read INPUT as a graph file of this format (default: from the extension; "
+                        "'u v' in an edge list means u sends to v)")
     t.add_argument("--root", type=integer(), help="root agent, numbered from 1 (default: the scenario's leader, or 1)")
     t.add_argument("--json", action="store_true", help="print one JSON object")
     t.set_defaults(func=_cmd_topology)

@@ -8,8 +8,11 @@
   ``gain * dt`` (``None`` where unbounded);
 * with intruders: :func:`intruder_effect`, the deviation they cause.
 
-Theorem 2 and the spectral bound take a max-flow per agent and a dense eigen-solve: above
-``DENSE_CHECK_MAX_AGENTS`` agents they are left out (``None``).
+Up to ``DENSE_CHECK_MAX_AGENTS`` agents Theorem 2 is the dense max-flow computation and the
+spectral bound a dense eigen-solve; above, the resilience comes from the merged-source
+flows of :mod:`reformation.topology.flows` (exact, certificate checked) and the spectral
+bound from a sparse Lanczos solve for a symmetric graph (``None`` for a directed one, whose
+Gershgorin bound is reported).
 """
 
 from __future__ import annotations
@@ -43,9 +46,29 @@ def run_analysis(scenario: Scenario, metrics: dict) -> dict:
                     "outage_exceeded_resilience": metrics["max_simultaneous_outage"] > predicted,
                     "step_bound_gershgorin": _finite(step_bound_gershgorin(A)),
                     "step_bound_spectral": _finite(step_bound_spectral(A, root))})
+    else:
+        out.update(_sparse_theorem2(s, metrics))
     if s.intruders:
         out.update(intruder_effect(s))
     return out
+
+
+def _sparse_theorem2(s: Scenario, metrics: dict) -> dict:
+    """Theorem 2 and the step bounds of a swarm, on its arc list."""
+    from reformation.topology.flows import SparseDigraph, rooted_connectivity, sparse_step_bound, verify_certificate
+
+    g = SparseDigraph.from_entries(s.agents.count, s.formation.arc_array())
+    root = s.agents.leader_index
+    result = rooted_connectivity(g, root)
+    if not verify_certificate(g, root, result):          # pragma: no cover - the search guarantees it
+        raise RuntimeError("the resilience certificate does not check; this is a bug")
+    predicted = result.k - 1
+    bound, kind = sparse_step_bound(g, root)
+    d_max = int(g.in_degree().max()) if g.n else 0
+    return {"predicted_resilience": predicted,
+            "outage_exceeded_resilience": metrics["max_simultaneous_outage"] > predicted,
+            "step_bound_gershgorin": None if d_max == 0 else 1.0 / d_max,
+            "step_bound_spectral": _finite(bound) if kind == "spectral" else None}
 
 
 def _recorded_positions(scenario: Scenario) -> np.ndarray:

@@ -69,9 +69,11 @@ def check_formation(s: Scenario) -> dict:
 
 def _check_sparse(s: Scenario) -> dict:
     """The checks for a large swarm, on the arc list: reachability by breadth-first search,
-    and Gershgorin's sufficient step bound ``gain * dt < 1 / d_max`` (``d_max`` the largest
-    in-degree). Every eigenvalue of the Laplacian lies in a disc of centre and radius ``d_i``,
-    which ``1 - h lambda`` maps inside the unit disc, touching it only at ``lambda = 0`` when
+    and the step bound of :func:`reformation.topology.flows.sparse_step_bound`: exact
+    (``2 / lambda_max``, a sparse Lanczos solve) for a symmetric graph, Gershgorin's
+    sufficient ``gain * dt < 1 / d_max`` (``d_max`` the largest in-degree) for a directed one:
+    every eigenvalue of the Laplacian lies in a disc of centre and radius ``d_i``, which
+    ``1 - h lambda`` maps inside the unit disc, touching it only at ``lambda = 0`` when
     ``h d_i < 1``; the exact bound can be larger."""
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import breadth_first_order
@@ -87,10 +89,13 @@ def _check_sparse(s: Scenario) -> dict:
             f"{s.formation.field_name} must let the leader (agent {root + 1}) reach every agent along arcs of A; "
             f"got no path to {int((~reached).sum())} agents, first {missing}")
     h = s.formation.gain * s.simulation.dt
-    d_max = int(np.bincount(arcs[:, 0], minlength=n).max()) if len(arcs) else 0
-    if d_max and not h * d_max < 1 and not s.simulation.allow_unstable:
+    from reformation.topology.flows import SparseDigraph, sparse_step_bound
+
+    bound, kind = sparse_step_bound(SparseDigraph.from_entries(n, arcs), root)
+    if not h < bound and not s.simulation.allow_unstable:
+        what = ("exact spectral bound 2 / lambda_max, sparse Lanczos solve" if kind == "spectral" else
+                f"Gershgorin bound 1 / max in-degree, used for a directed graph above {DENSE_CHECK_MAX_AGENTS} agents")
         raise InputError(
-            f"formation.gain * simulation.dt must be < {1 / d_max:.6g} (Gershgorin bound 1 / max in-degree, "
-            f"used above {DENSE_CHECK_MAX_AGENTS} agents) for a stable Euler step; got {s.formation.gain} * "
-            f"{s.simulation.dt} = {h:.6g} (set simulation.allow_unstable = true to run it anyway)")
-    return {"step_bound": 1 / d_max if d_max else float("inf"), "step_bound_kind": "gershgorin"}
+            f"formation.gain * simulation.dt must be < {bound:.6g} ({what}) for a stable Euler step; got "
+            f"{s.formation.gain} * {s.simulation.dt} = {h:.6g} (set simulation.allow_unstable = true to run it anyway)")
+    return {"step_bound": float(bound), "step_bound_kind": kind}

@@ -1,0 +1,351 @@
+"""Theorem 2 on large sparse graphs: rooted arc connectivity with merged sources, certified.
+
+The dense routines of :mod:`reformation.topology.resilience` compute ``N - 1`` maximum
+flows from the root; this module computes the same minimum with far less work, and a
+certificate that the code checks.
+
+**Merged sources.** Let ``v_1, ..., v_{N-1}`` be the agents other than the root ``r`` in
+breadth-first order from ``r`` and ``S_i = {r, v_1, ..., v_{i-1}}``. Then
+
+``k = min_v maxflow(r -> v) = min_i maxflow(S_i -> v_i)``
+
+(the flow out of the merged set ``S_i``). Proof: every ``maxflow(S_i -> v_i) >= maxflow(r ->
+v_i) >= k`` (more sources, no less flow); and for a minimum cut ``X`` (``r`` not in ``X``,
+``d_in(X) = k``), the first ``v_i`` of the order that lies in ``X`` has ``S_i`` outside ``X``,
+so ``maxflow(S_i -> v_i) <= d_in(X) = k``. In breadth-first order the augmenting paths to
+``v_i`` are searched backwards from ``v_i`` and stop at the first agent of ``S_i``, which is
+usually a step or two away: each flow is local, and it is cut off at the running minimum.
+
+**Certificate.** For every ``i``, ``k`` arc-disjoint walks from ``S_i`` to ``v_i``. They prove
+``d_in(X) >= k`` for every set ``X`` without the root: take the first ``v_i`` in ``X``; its
+walks start outside ``X`` and end inside, each with its own arc entering ``X``. With the cut
+``X`` of ``d_in(X) = k`` arcs, they certify ``k`` exactly. :func:`verify_certificate` checks
+both in time linear in their size.
+
+**Any root.** :func:`any_root_value` computes ``c = min {d_in(X) + d_in(Y)}`` over disjoint
+non-empty ``X, Y`` (see :func:`reformation.topology.resilience.any_root_resilience`) in the
+two-copy network of that function with the same merged-source order: for a vertex ``r`` the
+pairs with ``r`` in ``X`` (or, by symmetry, ``Y``) cost ``min_j`` of one flow per ``y_j``; the
+pairs with ``r`` in neither set cost at least ``2 k_r``. When the first minimum is at most
+``2 k_r`` it is ``c``; otherwise the pair search of the dense routine settles it.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["SparseDigraph", "RootedConnectivity", "rooted_connectivity", "verify_certificate", "any_root_value"]
+
+_INF = 1 << 40
+
+
+@dataclass(frozen=True)
+class SparseDigraph:
+    """``n`` agents and ``m`` arcs ``tail[e] -> head[e]`` (sender, receiver), with CSR
+    indexes of the arcs out of and into every agent."""
+
+    n: int
+    tail: np.ndarray
+    head: np.ndarray
+    out_ptr: np.ndarray
+    out_arc: np.ndarray
+    in_ptr: np.ndarray
+    in_arc: np.ndarray
+
+    @classmethod
+    def from_entries(cls, n: int, entries: np.ndarray) -> "SparseDigraph":
+        """From matrix entries ``(i, j)`` (``a_ij = 1``: arc ``j -> i``), 0-based, unique."""
+        entries = np.asarray(entries, np.int64).reshape(-1, 2)
+        return cls.from_arcs(n, entries[:, 1], entries[:, 0])
+
+    @classmethod
+    def from_arcs(cls, n: int, tail, head) -> "SparseDigraph":
+        tail = np.asarray(tail, np.int64)
+        head = np.asarray(head, np.int64)
+        out_arc = np.argsort(tail, kind="stable")
+        in_arc = np.argsort(head, kind="stable")
+        out_ptr = np.concatenate([[0], np.cumsum(np.bincount(tail, minlength=n))])
+        in_ptr = np.concatenate([[0], np.cumsum(np.bincount(head, minlength=n))])
+        return cls(n, tail, head, out_ptr, out_arc, in_ptr, in_arc)
+
+    @property
+    def m(self) -> int:
+        return len(self.tail)
+
+    def in_degree(self) -> np.ndarray:
+        return np.diff(self.in_ptr)
+
+    def out_degree(self) -> np.ndarray:
+        return np.diff(self.out_ptr)
+
+    def bfs_order(self, root: int) -> np.ndarray:
+        """Agents reachable from ``root`` in breadth-first order (``root`` first)."""
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import breadth_first_order
+
+        g = csr_matrix((np.ones(self.m, np.int8), (self.tail, self.head)), shape=(self.n, self.n))
+        return breadth_first_order(g, root, directed=True, return_predecessors=False)
+
+    def lists(self):
+        """Python lists of the CSR indexes (fast element access in the search loops)."""
+        return (self.tail.tolist(), self.head.tolist(), self.out_ptr.tolist(), self.out_arc.tolist(),
+                self.in_ptr.tolist(), self.in_arc.tolist())
+
+
+@dataclass(frozen=True)
+class RootedConnectivity:
+    """``k = min_v maxflow(root -> v)``, a cut of ``k`` arcs (``cut_arcs``: arc ids entering
+    ``sink_side``), and the certificate: ``order`` (agents after the root in the order used)
+    and, per agent of ``order``, ``k`` arc-disjoint walks (lists of arc ids) from the agents
+    before it."""
+
+    k: int
+    sink_side: tuple[int, ...]
+    cut_arcs: tuple[int, ...]
+    order: tuple[int, ...]
+    walks: tuple[tuple[tuple[int, ...], ...], ...]
+
+
+class _Residual:
+    """Unit-capacity (or capacitated) flow on the arcs of a network, searched backwards."""
+
+    def __init__(self, lists, cap=None):
+        self.tail, self.head, self.out_ptr, self.out_arc, self.in_ptr, self.in_arc = lists
+        self.flow = [0] * len(self.tail)
+        self.cap = cap                           # None: every arc capacity 1
+        self.touched: list[int] = []
+        self.last_visits = 0
+
+    def reset(self):
+        for e in self.touched:
+            self.flow[e] = 0
+        self.touched = []
+
+    def augment(self, sink: int, is_source) -> tuple[bool, list[int]]:
+        """One augmenting path from a source to ``sink`` (searched backwards, breadth first).
+        Returns ``(found, visited)``: ``visited`` is the sink side when none is found."""
+        flow, cap, tail, head = self.flow, self.cap, self.tail, self.head
+        in_ptr, in_arc, out_ptr, out_arc = self.in_ptr, self.in_arc, self.out_ptr, self.out_arc
+        via = {sink: None}
+        self.last_visits = 0
+        queue = deque([sink])
+        while queue:
+            self.last_visits += 1
+            x = queue.popleft()
+            for p in range(in_ptr[x], in_ptr[x + 1]):        # arc y -> x with room: y reaches x
+                e = in_arc[p]
+                y = tail[e]
+                if y not in via and flow[e] < (1 if cap is None else cap[e]):
+                    via[y] = (e, 1)
+                    if is_source(y):
+                        return True, self._push(y, via)
+                    queue.append(y)
+            for p in range(out_ptr[x], out_ptr[x + 1]):      # arc x -> y carrying flow: cancel it
+                e = out_arc[p]
+                y = head[e]
+                if y not in via and flow[e] > 0:
+                    via[y] = (e, -1)
+                    if is_source(y):
+                        return True, self._push(y, via)
+                    queue.append(y)
+        return False, list(via)
+
+    def _push(self, start: int, via: dict) -> list[int]:
+        x = start
+        while via[x] is not None:
+            e, sign = via[x]
+            self.flow[e] += sign
+            self.touched.append(e)
+            x = self.head[e] if sign == 1 else self.tail[e]
+        return []
+
+    def walks(self, sink: int, is_source, count: int) -> list[list[int]]:
+        """``count`` arc-disjoint walks from the sources to ``sink`` along the arcs with flow."""
+        left = {}
+        for e in set(self.touched):
+            if self.flow[e] > 0:
+                left.setdefault(self.head[e], []).append(e)
+        out = []
+        for _ in range(count):
+            walk = []
+            x = sink
+            while True:                                  # in-flow = out-flow off the sources: never stuck
+                e = left[x].pop()
+                walk.append(e)
+                x = self.tail[e]
+                if is_source(x):
+                    break
+            out.append(walk[::-1])
+        return out
+
+
+def rooted_connectivity(g: SparseDigraph, root: int, *, certificate: bool = True) -> RootedConnectivity:
+    """``min_v maxflow(root -> v)`` by merged sources in breadth-first order (module docstring).
+
+    An agent the root does not reach gives ``k = 0`` with the unreached agents as the sink
+    side (no arc enters it) and no walks."""
+    n = g.n
+    order = g.bfs_order(root)
+    if len(order) < n:
+        reached = np.zeros(n, bool)
+        reached[order] = True
+        return RootedConnectivity(0, tuple(np.flatnonzero(~reached).tolist()), (), (), ())
+    if n == 1:
+        return RootedConnectivity(0, (), (), (), ())
+    lists = g.lists()
+    indeg = g.in_degree()
+    indeg_masked = indeg.copy()
+    indeg_masked[root] = np.iinfo(np.int64).max
+    v_min = int(np.argmin(indeg_masked))
+    best = int(indeg[v_min])
+    best_side: list[int] = [v_min]
+    outdeg_root = int(g.out_degree()[root])
+    if outdeg_root < best:
+        best, best_side = outdeg_root, [v for v in range(n) if v != root]
+    res = _Residual(lists)
+    in_s = bytearray(n)
+    in_s[root] = 1
+    is_source = in_s.__getitem__
+    rest = order[1:].tolist()
+    walks = []
+    for v in rest:
+        found = 0
+        while found < best:
+            ok, visited = res.augment(v, is_source)
+            if not ok:
+                best, best_side = found, visited
+                break
+            found += 1
+        if certificate:
+            walks.append(res.walks(v, is_source, found))
+        res.reset()
+        in_s[v] = 1
+    if certificate:                                      # walks found before the minimum dropped: keep k of them
+        walks = [tuple(tuple(w) for w in ws[:best]) for ws in walks]
+    side = set(best_side)
+    head, tail = lists[1], lists[0]
+    cut = tuple(sorted(e for x in side for e in g.in_arc[g.in_ptr[x]:g.in_ptr[x + 1]].tolist() if tail[e] not in side))
+    return RootedConnectivity(best, tuple(sorted(side)), cut, tuple(rest), tuple(walks) if certificate else ())
+
+
+def verify_certificate(g: SparseDigraph, root: int, result: RootedConnectivity) -> bool:
+    """Check a :class:`RootedConnectivity`: the cut has ``k`` arcs, all entering a sink side
+    without the root; ``order`` holds every other agent once; each agent's walks are ``k``
+    arc-disjoint walks along arcs of ``g`` from the agents before it to the agent. Together
+    these prove ``min_v maxflow(root -> v) = k``."""
+    n, k = g.n, result.k
+    side = set(result.sink_side)
+    if root in side or (n > 1 and not side):
+        return False
+    tail, head = g.tail, g.head
+    entering = {e for x in side for e in g.in_arc[g.in_ptr[x]:g.in_ptr[x + 1]].tolist() if int(tail[e]) not in side}
+    if set(result.cut_arcs) != entering or len(entering) != k:
+        return False
+    if k == 0:
+        return True
+    if sorted(result.order) != [v for v in range(n) if v != root] or len(result.walks) != len(result.order):
+        return False
+    before = bytearray(n)
+    before[root] = 1
+    for v, walks in zip(result.order, result.walks):
+        if len(walks) != k:
+            return False
+        used = set()
+        for w in walks:
+            if not w or int(head[w[-1]]) != v or not before[int(tail[w[0]])]:
+                return False
+            for a, b in zip(w, w[1:]):
+                if int(head[a]) != int(tail[b]):
+                    return False
+            if used & set(w) or len(set(w)) != len(w):
+                return False
+            used |= set(w)
+        before[v] = 1
+    return True
+
+
+def any_root_value(g: SparseDigraph, r: int, k_r: int, *, budget: int | None = None) -> int | None:
+    """``min`` over disjoint ``X`` (holding ``r``) and ``Y`` of ``d_in(X) + d_in(Y)`` if it is
+    at most ``2 k_r`` (then it is the any-root value ``c``); ``None`` otherwise (module docstring).
+
+    Two-copy network: agent ``v`` is node ``v`` in copy 1 (the arcs of ``g`` reversed) and node
+    ``n + v`` in copy 2 (the arcs of ``g``), unit capacities, and an uncapacitated arc from
+    ``v`` to ``n + v``. Sources: ``r`` (copy 1) and the copy-2 nodes of the agents before
+    ``y_j`` in breadth-first order from ``r``; sink: ``n + y_j``. ``budget`` bounds the work
+    (agents visited by the searches, default ``50 (n + m)``): past it the answer is ``None``,
+    undecided, rather than a search that may take ``O(n m)``."""
+    n = g.n
+    tail = np.concatenate([g.head, n + g.tail, np.arange(n)])       # copy 1 reversed, copy 2, twins
+    head = np.concatenate([g.tail, n + g.head, n + np.arange(n)])
+    cap = [1] * (2 * g.m) + [_INF] * n
+    net = SparseDigraph.from_arcs(2 * n, tail, head)
+    res = _Residual(net.lists(), cap)
+    order = g.bfs_order(r)
+    if len(order) < n:                                   # r misses agents: k_r = 0; the bound 0 decides nothing
+        order = np.concatenate([order, np.setdiff1d(np.arange(n), order)])
+    src = bytearray(2 * n)
+    src[r] = 1
+    src[n + r] = 1                                       # r is in X: its copy 2 is on the source side too
+    is_source = src.__getitem__
+    indeg = g.in_degree()
+    best = int(indeg[r] + min((int(indeg[v]) for v in range(n) if v != r), default=0))
+    budget = 50 * (n + g.m) if budget is None else budget
+    for y in order.tolist():
+        if y == r:
+            continue
+        found = 0
+        while found < best:
+            ok, visited = res.augment(n + y, is_source)
+            budget -= res.last_visits
+            if budget < 0:
+                return None
+            if not ok:
+                break
+            found += 1
+        best = min(best, found)
+        res.reset()
+        src[n + y] = 1
+    return best if best <= 2 * k_r else None
+
+
+def sparse_step_bound(g: SparseDigraph, root: int) -> tuple[float, str]:
+    """The bound on ``gain * dt`` for a large graph, without an ``N x N`` matrix: ``(bound, kind)``.
+
+    The governing matrix (:func:`reformation.topology.resilience.step_bound_spectral`) is the
+    grounded Laplacian when the root has no in-neighbours (a true leader), else the full
+    Laplacian without its zero eigenvalue. When the graph is symmetric apart from the root's
+    arcs (every link both ways), that matrix is symmetric positive (semi-)definite, its
+    eigenvalues real and the exact bound ``min 2 / lambda = 2 / lambda_max``: ``lambda_max`` by ``scipy.sparse.linalg.eigsh``
+    (Lanczos, relative tolerance 1e-10); ``kind = "spectral"``. For a directed graph the
+    eigenvalues are complex and no sparse solver gives the minimum of ``2 Re(lambda) /
+    |lambda|^2`` over all of them with a guarantee: Gershgorin's sufficient ``1 / d_max``
+    (``kind = "gershgorin"``)."""
+    from scipy.sparse import coo_matrix, diags
+    from scipy.sparse.linalg import eigsh
+
+    n = g.n
+    indeg = g.in_degree()
+    d_max = int(indeg.max()) if n else 0
+    if d_max == 0 or n < 2:
+        return float("inf"), "spectral"
+    grounded = indeg[root] == 0                          # a true leader: the grounded Laplacian governs
+    keep = g.head != root if grounded else np.ones(g.m, bool)
+    keep &= (g.tail != root) if grounded else True
+    tail, head = g.tail[keep], g.head[keep]
+    if not np.array_equal(np.sort(head * n + tail), np.sort(tail * n + head)):
+        return 1.0 / d_max, "gershgorin"
+    index = np.arange(n)
+    if grounded:                                         # renumber the agents other than the root
+        index = np.cumsum(np.arange(n) != root) - 1
+    size = n - 1 if grounded else n
+    A = coo_matrix((np.ones(len(tail)), (index[head], index[tail])), shape=(size, size)).tocsr()
+    diag = indeg[np.arange(n) != root] if grounded else indeg
+    L = diags(diag.astype(float)) - A                    # the root's arcs stay in the degrees
+    if size <= 2:
+        lam = float(np.linalg.eigvalsh(L.toarray()).max())
+    else:
+        lam = float(eigsh(L, k=1, which="LA", tol=1e-10, return_eigenvectors=False)[0])
+    return 2.0 / lam, "spectral"
