@@ -132,7 +132,7 @@ def test_any_set_value_runs_or_is_refused_in_one_line(key, value, tmp_path_facto
        value=st.one_of(text, st.integers(-5, 12).map(str), st.floats(-1, 3).map(repr)))
 def test_any_swarm_option_runs_or_is_refused_in_one_line(option, value, tmp_path_factory):
     out = tmp_path_factory.mktemp("swarm") / "o"
-    args = ["--agents", "9", "--obstacles", "1", "--duration", "0.2"]
+    args = ["--agents", "9", "--obstacles", "1", "--duration", "0.2", "--no-figures"]   # figures: tests/test_figures_formats.py
     err = io.StringIO()
     with redirect_stderr(err), redirect_stdout(io.StringIO()):
         code = main(["swarm", *args, f"{option}={value}", "--out", str(out)])

@@ -14,7 +14,7 @@ import pytest
 from reformation.cli import main
 
 RUN_FILES = {"metrics.json", "trajectory.npz", "scenario.toml"}
-FIGURES = {"snapshots.png", "formation_error.png", "links.png", "clearance.png"}
+FIGURES = {"snapshots.png", "formation_error.png", "formation_error_xy.png", "links.png", "clearance.png"}
 LONG = "simulation.duration=100000"          # two million steps: never reached in a test
 
 
@@ -148,6 +148,8 @@ def test_compare_and_swarm_replace_their_own_previous_output(tmp_path):
     w = tmp_path / "w"
     args = ["swarm", "--agents", "9", "--obstacles", "1", "--duration", "0.5", "--out", str(w)]
     assert main(args) == 0 and main(args) == 0
+    assert entries(w) == sorted(["metrics.json", "scenario.toml", *FIGURES])
+    assert main([*args, "--no-figures"]) == 0                      # the rerun without figures removes the old ones
     assert entries(w) == ["metrics.json", "scenario.toml"]
 
 

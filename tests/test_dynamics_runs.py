@@ -87,7 +87,8 @@ def test_cli_figures_only_where_asked(cli_runs):
     for name, folder in folders.items():
         figures = {p.name for p in folder.glob("*.png")}
         if name.endswith("(figures)"):
-            assert figures == {"snapshots.png", "formation_error.png", "links.png", "clearance.png"}
+            assert figures == {"snapshots.png", "formation_error.png", "formation_error_xy.png", "links.png",
+                               "clearance.png"}
         else:
             assert not figures, name
 

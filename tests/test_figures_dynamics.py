@@ -25,9 +25,9 @@ def captured(monkeypatch):
     seen: dict[str, list[list]] = {}
     original = figures._save
 
-    def capture(fig, path, plt):
+    def capture(fig, path, plt, formats=("png",)):
         seen[path.name] = [list(ax.get_children()) for ax in fig.axes]
-        return original(fig, path, plt)
+        return original(fig, path, plt, formats)
 
     monkeypatch.setattr(figures, "_save", capture)
     return seen
@@ -53,7 +53,8 @@ def test_unicycle_snapshots_draw_one_quiver_of_headings_per_panel(tmp_path, capt
     traj = result.trajectory
     snapshot_steps = [figures._index(traj.t, when) for when in figures.encounter_times(traj, result.metrics)]
     written = _figures(result, tmp_path)
-    assert [p.name for p in written] == ["snapshots.png", "formation_error.png", "links.png", "clearance.png"]
+    assert [p.name for p in written] == ["snapshots.png", "formation_error.png", "formation_error_xy.png", "links.png",
+                                         "clearance.png"]
     assert all(p.stat().st_size > 0 for p in written)
     assert [len(q) for q in quivers(captured["snapshots.png"])] == [1, 1, 1]      # one quiver per panel
     n = result.scenario.agents.count
@@ -64,7 +65,7 @@ def test_unicycle_snapshots_draw_one_quiver_of_headings_per_panel(tmp_path, capt
         np.testing.assert_allclose(np.arctan2(quiver.V, quiver.U), traj.headings[k, 0], atol=1e-12)
         assert quiver.pivot == "tip"                                         # tip at the controlled point
     # the other figures draw no headings
-    assert all(not q for name in ("formation_error.png", "links.png", "clearance.png")
+    assert all(not q for name in ("formation_error.png", "formation_error_xy.png", "links.png", "clearance.png")
                for q in quivers(captured[name]))
 
 

@@ -35,7 +35,8 @@ def test_every_table_is_listed():
 def test_every_field_of_every_table_has_a_row_with_documentation():
     rows = schema_rows()
     got = {(r["table"], r["law"], r["key"]) for r in rows}
-    want = {("scenario", None, "name"), ("scenario", None, "description"), ("avoidance", None, "law")}
+    want = {("scenario", None, "name"), ("scenario", None, "description"), ("avoidance", None, "law"),
+            ("formation", None, "graph")}          # read when loading, replaced by its arcs
     want |= {(t, None, f.name) for t, cls in SECTIONS.items() for f in dataclasses.fields(cls)}
     want |= {("avoidance", law, f.name) for law in LAWS.names() for f in dataclasses.fields(law_class(law))}
     assert got == want

@@ -8,7 +8,7 @@ from pathlib import Path
 from reformation.cli.common import assignments, integer, law_help, law_spec, output_folder, summary
 from reformation.config.validation import InputError
 
-__all__ = ["add_run_parser"]
+__all__ = ["add_run_parser", "add_animate_parser", "add_animation_options"]
 
 
 def _cmd_run(args) -> int:
@@ -31,11 +31,16 @@ def _cmd_run(args) -> int:
         check_formation(s)
     if args.out is not None and not args.out:
         raise InputError("--out must name a folder; got ''")
+    if args.animate is not None and args.episodes is not None:
+        raise InputError(f"--animate needs a recorded run; got --episodes {args.episodes} (a Monte Carlo keeps no "
+                         "trajectory)")
     one = args.out is not None and len(scenarios) == 1
     base = Path(args.out) if args.out is not None else Path("results")
     targets = [base if one else base / s.name for s in scenarios]
     seen = {}
     randomization = _randomization(args)
+    formats = _figure_formats(args.format)
+    snapshots = _snapshot_times(args.snapshots)
     for s, t in zip(scenarios, targets):
         if t in seen:
             raise InputError(f"SCENARIO names must differ: {seen[t]!r} and {s.name!r} would write to the same "
@@ -63,7 +68,14 @@ def _cmd_run(args) -> int:
                 save_figures(result.trajectory, metrics, f.stage, title=s.name,
                              protection_radius=result.model.law.protection_radius,
                              collision_radius=min((o.collision_radius for o in s.obstacles), default=None),
-                             predicted_resilience=result.analysis["predicted_resilience"])
+                             predicted_resilience=result.analysis["predicted_resilience"],
+                             formats=formats, snapshots=snapshots)
+            if args.animate is not None:
+                from reformation.outputs.animation import animate
+
+                animate(result.trajectory, f.stage / f"animation.{args.animate}", fps=args.fps, speed=args.speed,
+                        protection_radius=result.model.law.protection_radius, title=s.name,
+                        progress=sys.stderr.isatty())
             f.commit()
             print(summary(s.name, metrics))
             print(f"  -> {f.path}/")
@@ -71,6 +83,42 @@ def _cmd_run(args) -> int:
         for f in reversed(folders):
             f.discard()                    # the unfinished ones (a finished folder is not touched)
     return 0
+
+
+def add_animation_options(p, flag: str) -> None:
+    """``--animate [mp4|gif]`` (or ``--format``), ``--fps``, ``--speed`` on parser ``p``."""
+    from reformation.cli.common import real
+
+    if flag == "--animate":
+        p.add_argument("--animate", nargs="?", const="mp4", choices=("mp4", "gif"), default=None,
+                       help="also write animation.mp4 (H.264), or animation.gif with --animate gif")
+    else:
+        p.add_argument("--format", choices=("mp4", "gif"), default="mp4", help="mp4 (H.264, default) or gif")
+    p.add_argument("--fps", type=integer(1), default=30, help="frames per second of the animation (default: 30)")
+    p.add_argument("--speed", type=real(0.0, strict=True), default=None, metavar="X",
+                   help="run seconds per video second (default: a 10 to 20 s video whatever the run length)")
+
+
+def _figure_formats(text: str) -> tuple[str, ...]:
+    from reformation.outputs.figures import FIGURE_FORMATS
+
+    items = tuple(dict.fromkeys(x.strip().lower() for x in text.split(",")))
+    bad = [x for x in items if x not in FIGURE_FORMATS]
+    if bad or not items:
+        raise InputError(f"--format must be a comma-separated list of {', '.join(FIGURE_FORMATS)}; got {text!r}")
+    return items
+
+
+def _snapshot_times(text):
+    if text is None:
+        return None
+    try:
+        times = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise InputError(f"--snapshots must be comma-separated times in s, e.g. 30,60,150; got {text!r}") from None
+    if not times:
+        raise InputError(f"--snapshots must name at least one time in s, e.g. 30,60,150; got {text!r}")
+    return times
 
 
 def _randomization(args):
@@ -157,6 +205,12 @@ def add_run_parser(subparsers):
     r.add_argument("--law", metavar="SPEC",
                    help=law_help("avoidance law (keeps the parameters it shares with the scenario's law)"))
     r.add_argument("--no-figures", action="store_true", help="skip the figures")
+    r.add_argument("--format", default="png", metavar="LIST",
+                   help="figure formats, comma-separated: png, pdf, svg (default: png)")
+    r.add_argument("--snapshots", metavar="TIMES",
+                   help="times of the snapshot panels in s, e.g. 30,60,150 (default: before, during and after the "
+                        "encounter)")
+    add_animation_options(r, "--animate")
     r.add_argument("--episodes", type=integer(1), metavar="B",
                    help="a Monte Carlo: B randomised episodes in one batch; writes episodes.parquet (one row per "
                         "episode) and the aggregate in metrics.json, no trajectory or figures")
@@ -166,3 +220,36 @@ def add_run_parser(subparsers):
                         "obstacle_velocity_std)")
     r.set_defaults(func=_cmd_run)
     return r
+
+
+def _cmd_animate(args) -> int:
+    """``reformation animate RUN_DIR``: the animation of a run folder's trajectory.npz."""
+    from reformation.config.scenario import load_scenario
+    from reformation.outputs.animation import animate
+    from reformation.sim.trajectory import Trajectory
+
+    folder = Path(args.run_dir)
+    traj_path = folder / "trajectory.npz"
+    if not folder.is_dir() or not traj_path.is_file():
+        raise InputError(f"RUN_DIR must be a folder written by reformation run (with trajectory.npz); got "
+                         f"{str(folder)!r}{'' if folder.is_dir() else ', which is not a folder'}")
+    traj = Trajectory.load(traj_path)
+    radius, title = None, folder.name
+    if (folder / "scenario.toml").is_file():
+        s = load_scenario(folder / "scenario.toml")
+        radius, title = s.avoidance.build().protection_radius, s.name
+    out = Path(args.out) if args.out else folder / f"animation.{args.format}"
+    path = animate(traj, out, fmt=args.format, fps=args.fps, speed=args.speed, protection_radius=radius, title=title,
+                   progress=sys.stderr.isatty())
+    print(f"-> {path}")
+    return 0
+
+
+def add_animate_parser(subparsers):
+    """Register ``reformation animate RUN_DIR``; returns its parser."""
+    a = subparsers.add_parser("animate", help="write animation.mp4 (or .gif) of a run folder")
+    a.add_argument("run_dir", metavar="RUN_DIR", help="a folder written by reformation run")
+    add_animation_options(a, "--format")
+    a.add_argument("--out", metavar="FILE", help="where to write (default RUN_DIR/animation.FORMAT)")
+    a.set_defaults(func=_cmd_animate)
+    return a

@@ -95,7 +95,8 @@ def _cmd_swarm(args) -> int:
     folder = output_folder(args.out if args.out is not None else Path("results") / s.name)   # before computing
     with folder as stage:
         t0 = time.perf_counter()
-        result = simulate_episodes(s, args.episodes, randomization=rand, progress=sys.stderr.isatty())
+        figures = not args.no_figures and args.episodes <= FIGURE_EPISODES_MAX
+        result = simulate_episodes(s, args.episodes, randomization=rand, progress=sys.stderr.isatty(), record=figures)
         elapsed = time.perf_counter() - t0
         steps = s.simulation.steps + 1
         agg = aggregate(result.episode_metrics)
@@ -108,6 +109,13 @@ def _cmd_swarm(args) -> int:
                     "aggregate": agg, "episode_metrics": result.episode_metrics}
         atomic_write_bytes(stage / "scenario.toml", scenario_toml(s).encode())
         atomic_write_bytes(stage / "metrics.json", (json.dumps(summary_, indent=1) + "\n").encode())
+        if figures:                                   # episode 0's figures (a swarm's snapshots: density, links near obstacles)
+            from reformation.outputs import save_figures
+
+            save_figures(result.trajectory, result.episode_metrics[0], stage, title=f"{s.name}, episode 0",
+                         protection_radius=result.model.law.protection_radius,
+                         collision_radius=min((o.collision_radius for o in s.obstacles), default=None),
+                         predicted_resilience=result.analysis.get("predicted_resilience"))
     tolerated = TOLERATED.format(out=folder.path)
     if args.episodes <= EPISODE_BLOCKS_MAX:
         for b, m in enumerate(result.episode_metrics):
@@ -118,8 +126,15 @@ def _cmd_swarm(args) -> int:
             print(f"  note: the {args.episodes} episodes are identical (no randomization: every --*-std is 0)")
     print(f"  {plural(steps, 'step')} of {args.episodes} x {plural(s.agents.count, 'agent')} in {elapsed:.1f} s "
           f"({1e3 * elapsed / steps:.1f} ms per step, set-up and metrics included)")
+    if not args.no_figures and not figures:
+        print(f"  note: no figures for more than {FIGURE_EPISODES_MAX} episodes (the trajectories would be kept in "
+              "memory); run one episode for them")
     print(f"  -> {folder.path}/")
     return 0
+
+
+#: Episodes above which ``swarm`` records no trajectory and writes no figures.
+FIGURE_EPISODES_MAX = 4
 
 
 def add_swarm_parser(subparsers):
@@ -146,5 +161,6 @@ def add_swarm_parser(subparsers):
     w.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a field of the generated scenario")
     w.add_argument("--out", metavar="DIR", help="output folder (default results/lattice-swarm-NxM); new, empty or one "
                                  "reformation wrote, it appears when the batch is finished")
+    w.add_argument("--no-figures", action="store_true", help="skip the figures (of episode 0)")
     w.set_defaults(func=_cmd_swarm)
     return w

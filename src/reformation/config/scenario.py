@@ -585,6 +585,9 @@ def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
     """
     if not isinstance(raw, dict):
         raise InputError(f"{source} must be a table; got {raw!r}")
+    if isinstance(raw.get("formation"), dict) and "graph" in raw["formation"]:
+        raw = {**raw, "formation": dict(raw["formation"])}          # a graph file relative to the working folder
+        _expand_graph(raw, None, source)
     for key in raw:
         if key not in _TOP_KEYS:
             raise InputError(f"unknown key '{key}' in {source}{suggest(key, _TOP_KEYS)}")
@@ -891,7 +894,30 @@ def load_scenario(source: str | Path, overrides: dict | None = None, *, law: str
     raw, label, stem = _read_raw(source)
     if stem is not None and "name" not in raw:
         raw["name"] = stem
+    _expand_graph(raw, Path(source).parent if stem is not None else None, label)
     return parse_scenario(_override(raw, overrides, law), source=label)
+
+
+def _expand_graph(raw: dict, base: Path | None, label: str) -> None:
+    """``formation.graph`` (a graph file, relative to the scenario file) replaced by the arcs it
+    holds (numbered from 1), so that the scenario and its resolved file carry the graph itself."""
+    formation = raw.get("formation")
+    if not isinstance(formation, dict) or "graph" not in formation:
+        return
+    from reformation.config.graphs import read_graph
+
+    path = formation.pop("graph")
+    if not isinstance(path, str) or not path.strip():
+        raise InputError(f"formation.graph must be a path to a graph file; got {path!r}")
+    if any(np.size(formation.get(k, [])) for k in ("adjacency", "arcs")):          # an empty one is not given
+        raise InputError(f"formation.graph must be given instead of adjacency and arcs, not with them; {label} "
+                         "gives both")
+    file = Path(path) if base is None or Path(path).is_absolute() else base / path
+    if not file.is_file():
+        raise InputError(f"formation.graph must name an existing graph file; got {path!r} ({str(file)!r} does not exist)")
+    graph = read_graph(file)
+    formation.pop("adjacency", None)
+    formation["arcs"] = (np.asarray(graph.arcs) + 1).tolist()
 
 
 def _override(raw: dict, overrides: dict | None, law: str | None) -> dict:

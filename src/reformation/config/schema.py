@@ -115,7 +115,14 @@ def _rows(table: str, laws: list[str]) -> list[dict]:
             rows += _law_rows(law)
         return rows
     cls = _CLASSES[table]
-    return [_field_row(table, None, f, f.metadata.get("doc", "")) for f in dataclasses.fields(cls)]
+    rows = [_field_row(table, None, f, f.metadata.get("doc", "")) for f in dataclasses.fields(cls)]
+    if table == "formation":            # read when the file is loaded, replaced by the arcs it holds
+        rows.append(_row("formation", None, "graph", "string", "none", "a graph file: .edges/.el/.edgelist, .adjlist, "
+                         ".graphml, .gml, or a 0/1 matrix (.txt, .csv)", "", "(2), (11)", "",
+                         "instead of adjacency or arcs: a graph file, relative to the scenario file ('u v' per "
+                         "line of an edge list: u sends to v, numbered from 1; docs/topology.md, Graph files); "
+                         "the resolved scenario holds its arcs"))
+    return rows
 
 
 def _row(table, law, key, type_, default, constraint, unit, eq, applies, doc) -> dict:

@@ -4,11 +4,17 @@
   up and dashed red when broken (as Fig. 5(a)-(c)); where the trajectory has ``headings``
   (a unicycle), each agent's heading as an arrow ending at its controlled point, its shaft
   along the robot body toward the axle;
-* ``formation_error.png``: max and RMS formation error against time (Fig. 5(d));
+* ``formation_error.png``: max and RMS formation error against time;
+* ``formation_error_xy.png``: each follower's x and y formation error against time (the
+  paper's Figs. 5(d) and 6(c)); for a swarm, the median and the 5-95 % band over agents;
 * ``links.png``: link-status timeline, one row per link of A; the maximum outage the
   graph tolerates (its resilience), when given, is marked where it was exceeded;
 * ``clearance.png``: nearest agent-obstacle distance against time, with the collision
   and protection radii.
+
+Every figure uses constrained layout (no clipped labels) and can be written as PNG, PDF or
+SVG. A swarm's snapshots (more than ``SWARM_MIN`` agents) show the agents' density, a
+subsample of them, and only the links near an obstacle (and every link down).
 """
 
 from __future__ import annotations
@@ -26,8 +32,13 @@ LABEL_MAX = 40
 # Length of a heading arrow, as a fraction of the larger axis span of the snapshot panels
 # (the figure does not know the robot's projection distance l).
 HEADING_ARROW = 0.04
+# Above this many agents a snapshot is a swarm's: the agents' density, a subsample of them,
+# and only the links within SWARM_LINK_RANGE (m) of an obstacle (and every link down).
+SWARM_MIN = 400
+SWARM_SHOWN = 1500
+SWARM_LINK_RANGE = 3.0
 
-__all__ = ["save_figures", "encounter_times"]
+__all__ = ["save_figures", "encounter_times", "FIGURE_FORMATS"]
 
 
 def _mpl():
@@ -69,8 +80,20 @@ def _index(t, when):
 
 
 def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", protection_radius: float | None = None,
-                 collision_radius: float | None = None, predicted_resilience: int | None = None) -> list[Path]:
+                 collision_radius: float | None = None, predicted_resilience: int | None = None,
+                 formats=("png",), snapshots=None) -> list[Path]:
+    """Write the figures of the module docstring in each of ``formats`` (``png``, ``pdf``,
+    ``svg``); ``snapshots``: the times (s) of the snapshot panels (default: before, during and
+    after the encounter, :func:`encounter_times`). Returns the files written."""
     plt = _mpl()
+    t_all = traj["t"]
+    if snapshots is not None:
+        from reformation.config.validation import InputError
+
+        times = [float(x) for x in snapshots]
+        bad = [x for x in times if not (t_all[0] - 1e-9 <= x <= t_all[-1] + 1e-9)]
+        if not times or bad:
+            raise InputError(f"snapshots must be times within the run, 0 to {t_all[-1]:g} s; got {bad or times}")
     out_dir = Path(out_dir)
     t = traj["t"]
     pos = traj["positions"][:, 0]
@@ -85,24 +108,39 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     written = []
 
     # snapshots
-    times = encounter_times(traj, metrics)
-    fig, axes = plt.subplots(1, 3, figsize=(15, 5), sharex=True, sharey=True)
+    if snapshots is None:
+        times, labels = encounter_times(traj, metrics), ("before", "during", "after")
+    else:
+        labels = tuple(f"t = {x:g} s" for x in times)
+    fig, axes = plt.subplots(1, len(times), figsize=(5 * len(times), 5.6), sharex=True, sharey=True,
+                             layout="constrained", squeeze=False)
+    axes = axes[0]
     lo = np.minimum(pos.reshape(-1, 2).min(0), obs.reshape(-1, 2).min(0) if obs.size else np.inf) - 1
     hi = np.maximum(pos.reshape(-1, 2).max(0), obs.reshape(-1, 2).max(0) if obs.size else -np.inf) + 1
     from matplotlib.collections import LineCollection
 
     small = n <= LABEL_MAX
-    for ax, label, when in zip(axes, ("before", "during", "after"), times):
+    swarm = n > SWARM_MIN
+    for ax, label, when in zip(axes, labels, times):
         k = _index(t, when)
         ax.add_collection(LineCollection(pos[: k + 1].transpose(1, 0, 2), lw=0.6, color="0.75"))
         if obs.size:
             ax.add_collection(LineCollection(obs[: k + 1].transpose(1, 0, 2), lw=0.6, ls=":", color="tab:orange"))
         segments = pos[k][pairs]                                   # (L, 2, 2)
         lw = 1.2 if small else 0.5
-        ax.add_collection(LineCollection(segments[link_up[k]], color="tab:blue", lw=lw))
+        shown_up = link_up[k]
+        if swarm and obs.size:                                     # a swarm: only the links near an obstacle
+            near = nearest_distance(segments.mean(axis=1)[None], obs[k][None])[0] <= SWARM_LINK_RANGE
+            shown_up = shown_up & near
+        ax.add_collection(LineCollection(segments[shown_up], color="tab:blue", lw=lw))
         ax.add_collection(LineCollection(segments[~link_up[k]], color="tab:red", lw=lw, ls="--"))
         colors = np.where(np.arange(n) == leader, "tab:green", "tab:blue")
-        ax.scatter(pos[k, :, 0], pos[k, :, 1], c=colors, zorder=3, s=40 if small else max(1.0, 4000 / n))
+        if swarm:                                                  # density of all agents, and a subsample drawn
+            ax.hexbin(pos[k, :, 0], pos[k, :, 1], gridsize=40, cmap="Greys", mincnt=1, alpha=0.5, zorder=1)
+            pick = np.unique(np.concatenate([np.linspace(0, n - 1, SWARM_SHOWN).astype(int), [leader]]))
+            ax.scatter(pos[k, pick, 0], pos[k, pick, 1], c=colors[pick], zorder=3, s=2)
+        else:
+            ax.scatter(pos[k, :, 0], pos[k, :, 1], c=colors, zorder=3, s=40 if small else max(1.0, 4000 / n))
         if headings is not None:
             _draw_headings(ax, pos[k], headings[k], HEADING_ARROW * float(np.max(hi - lo)), small)
         if small:
@@ -113,19 +151,20 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
             if protection_radius:
                 for o in obs[k]:
                     ax.add_patch(plt.Circle(o, protection_radius, fill=False, ls=":", color="tab:orange"))
-        ax.set_title(f"{label}: t = {t[k]:.1f} s")
+        ax.set_title(f"{label}: t = {t[k]:.1f} s" if snapshots is None else label)
         ax.set_aspect("equal")
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_xlabel("x [m]")
     axes[0].set_ylabel("y [m]")
-    fig.suptitle(f"{title}  (solid: link up, dashed red: broken, X: obstacle)")
-    fig.tight_layout()
-    written.append(_save(fig, out_dir / "snapshots.png", plt))
+    fig.suptitle(title)
+    fig.legend(handles=_snapshot_legend(protection_radius, swarm), loc="outside lower center", ncols=4,
+               fontsize="small", frameon=False)
+    written += _save(fig, out_dir / "snapshots.png", plt, formats)
 
     # formation error
     err = traj["error"][:, 0]
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = plt.subplots(figsize=(8, 4), layout="constrained")
     ax.plot(t, err.max(axis=1), label="max over agents")
     ax.plot(t, np.sqrt((err ** 2).mean(axis=1)), label="RMS over agents")
     ax.set_yscale("symlog", linthresh=1e-3)
@@ -134,12 +173,31 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     ax.set_title(f"{title}: formation error")
     ax.legend()
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    written.append(_save(fig, out_dir / "formation_error.png", plt))
+    written += _save(fig, out_dir / "formation_error.png", plt, formats)
+
+    # per-agent x and y error (the paper's Figs. 5(d), 6(c))
+    xi = pos - np.asarray(traj["offsets"], float)[None]
+    exy = xi - xi[:, leader:leader + 1]                            # (T, N, 2)
+    fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, layout="constrained")
+    for d, (ax, name) in enumerate(zip(axs, ("x", "y"))):
+        if n <= LABEL_MAX:
+            for a in range(n):
+                if a != leader:
+                    ax.plot(t, exy[:, a, d], lw=1, label=f"agent {a + 1}")
+        else:
+            lo_q, med, hi_q = np.percentile(exy[:, :, d], [5, 50, 95], axis=1)
+            ax.fill_between(t, lo_q, hi_q, alpha=0.3, label="5-95 % of agents")
+            ax.plot(t, med, lw=1, label="median")
+        ax.set_ylabel(f"{name} error [m]")
+        ax.grid(alpha=0.3)
+    axs[-1].set_xlabel("t [s]")
+    axs[0].set_title(f"{title}: per-agent formation error, (p_i - Delta_i) - (p_leader - Delta_leader)")
+    axs[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", borderaxespad=0.0)
+    written += _save(fig, out_dir / "formation_error_xy.png", plt, formats)
 
     # link timeline: a row per link, or for many links the count of links down
     per_link = len(pairs) <= LABEL_MAX
-    fig, ax = plt.subplots(figsize=(8, 1.2 + 0.35 * max(len(pairs), 1)) if per_link else (8, 4))
+    fig, ax = plt.subplots(figsize=(8, 1.2 + 0.35 * max(len(pairs), 1)) if per_link else (8, 4), layout="constrained")
     if per_link:
         for li, (i, j) in enumerate(pairs):
             down = ~link_up[:, li]
@@ -166,11 +224,10 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
         ax.axvline(settle, color="k", ls=":", lw=1)
     ax.set_title(f"{title}: links of A (blue up, red down; dotted: settled)" if per_link
                  else f"{title}: links of A down (dotted: settled)")
-    fig.tight_layout()
-    written.append(_save(fig, out_dir / "links.png", plt))
+    written += _save(fig, out_dir / "links.png", plt, formats)
 
     # clearance
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = plt.subplots(figsize=(8, 4), layout="constrained")
     if obs.size:
         d = nearest_distance(pos, obs).min(axis=1)                 # time as the batch axis
         ax.plot(t, d, label="nearest agent-obstacle")
@@ -184,9 +241,25 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     ax.set_ylabel("distance [m]")
     ax.set_title(f"{title}: clearance (min {metrics.get('min_clearance') or float('nan'):.3f} m)")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    written.append(_save(fig, out_dir / "clearance.png", plt))
+    written += _save(fig, out_dir / "clearance.png", plt, formats)
     return written
+
+
+def _snapshot_legend(protection_radius, swarm: bool) -> list:
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color="tab:blue", lw=1.2, label="link up" + (" (near an obstacle)" if swarm else "")),
+               Line2D([], [], color="tab:red", lw=1.2, ls="--", label="link down"),
+               Line2D([], [], color="tab:blue", marker="o", ls="", label="agent"),
+               Line2D([], [], color="tab:green", marker="o", ls="", label="leader"),
+               Line2D([], [], color="0.75", lw=0.8, label="agent tracks"),
+               Line2D([], [], color="tab:orange", marker="X", ls=":", lw=0.8, label="obstacle and its track")]
+    if protection_radius:
+        handles.append(Line2D([], [], color="tab:orange", marker="o", markerfacecolor="none", markersize=10, ls="",
+                              label=f"protection radius {protection_radius:g} m"))
+    if swarm:
+        handles.append(Line2D([], [], color="0.5", marker="h", ls="", alpha=0.5, label="agent density"))
+    return handles
 
 
 def _draw_headings(ax, points: np.ndarray, theta: np.ndarray, length: float, small: bool):
@@ -198,12 +271,21 @@ def _draw_headings(ax, points: np.ndarray, theta: np.ndarray, length: float, sma
                      width=0.006 if small else 0.002, headwidth=3, headlength=4, headaxislength=3.5)
 
 
-def _save(fig, path: Path, plt) -> Path:
+#: Figure formats a run can write.
+FIGURE_FORMATS = ("png", "pdf", "svg")
+
+
+def _save(fig, path: Path, plt, formats=("png",)) -> list[Path]:
+    """``fig`` as ``path`` with each suffix of ``formats`` (each file written whole)."""
     from reformation.outputs.save import atomic_write_bytes
     import io
 
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
+    written = []
+    for fmt in formats:
+        buf = io.BytesIO()
+        fig.savefig(buf, format=fmt, dpi=150 if fmt == "png" else None)
+        target = Path(path).with_suffix(f".{fmt}")
+        atomic_write_bytes(target, buf.getvalue())
+        written.append(target)
     plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
-    return path
+    return written

@@ -37,19 +37,23 @@ __all__ = ["atomic_write_bytes", "save_run", "scenario_toml", "toml_text", "Outp
 OUTPUT_FILES = frozenset({
     "metrics.json", "trajectory.npz", "scenario.toml",
     "snapshots.png", "formation_error.png", "links.png", "clearance.png",
-    "comparison.md", "comparison.csv", "episodes.parquet",
+    "comparison.md", "comparison.csv", "episodes.parquet", "animation.mp4", "animation.gif",
 })
 #: One of these marks a folder as reformation's.
 MARKER_FILES = ("metrics.json", "comparison.md")
 _OTHER_OUTPUT = re.compile(r"comparison_[A-Za-z0-9_]+\.png"                   # compare's bar charts
                            r"|\.(?:%s)\..+\.tmp" % "|".join(re.escape(n) for n in sorted(OUTPUT_FILES))
                            + r"|\.comparison_[A-Za-z0-9_]+\.png\..+\.tmp")    # a killed write's temporary file
+_FIGURE_VARIANT = re.compile(r"(?:snapshots|formation_error|formation_error_xy|links|clearance)\.(?:png|pdf|svg)")
 _STAGING = re.compile(r"\..*\.partial-\d+(?:-\d+)?")
+_ANIMATION_TMP = re.compile(r"\.animation\.partial-\d+\.(?:mp4|gif)")   # a killed animation's temporary file
 
 
 def is_output_file(name: str) -> bool:
     """Whether ``name`` is a file reformation writes into an output folder."""
-    return name in OUTPUT_FILES or bool(_OTHER_OUTPUT.fullmatch(name))
+    return (name in OUTPUT_FILES or bool(_OTHER_OUTPUT.fullmatch(name)) or bool(_ANIMATION_TMP.fullmatch(name))
+            or bool(_FIGURE_VARIANT.fullmatch(name)) or bool(re.fullmatch(r"\.(?:%s)\..+\.tmp" % _FIGURE_VARIANT.pattern,
+                                                                      name)))
 
 
 def save_run(result, out_dir: Path, *, extra_metrics: dict | None = None) -> dict:

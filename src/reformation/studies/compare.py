@@ -393,7 +393,8 @@ def comparison_figures(rows: Sequence[dict], out_dir) -> list[Path]:
     x = np.arange(len(labels))
     written = []
     for key, title, unit in METRICS:
-        fig, ax = plt.subplots(figsize=(max(4.0, 1.2 * len(labels) * max(1, len(laws)) / 2), 3.2))
+        fig, ax = plt.subplots(figsize=(max(4.0, 1.2 * len(labels) * max(1, len(laws)) / 2) + 1.5, 3.2),
+                               layout="constrained")
         for j, law in enumerate(laws):
             means, errs = [], []
             for label in labels:
@@ -408,12 +409,18 @@ def comparison_figures(rows: Sequence[dict], out_dir) -> list[Path]:
                     m, s = r[f"{key}_mean"], r[f"{key}_std"]
                     means.append(math.nan if m is None else m)
                     errs.append(0.0 if s is None else s)
-            ax.bar(x + (j - (len(laws) - 1) / 2) * width, means, width, yerr=errs, capsize=2, label=law)
+            xs = x + (j - (len(laws) - 1) / 2) * width
+            ax.bar(xs, means, width, yerr=errs, capsize=2, label=law)
+            if key == "recovery_time":             # no bar: say why (nothing broke, or it never recovered)
+                for xi, label in zip(xs, labels):
+                    r = index.get((label, law))
+                    if r is not None and r["recovery_time_mean"] is None:
+                        why = "never broke" if not r["links_broken_mean"] else "never recovered"
+                        ax.text(xi, 0, why, rotation=90, ha="center", va="bottom", fontsize="x-small", color="0.3")
         ax.set_xticks(x, labels, rotation=20 if len(labels) > 3 else 0)
         ax.set_ylabel(f"{title} [{unit}]" if unit else title)
         ax.set_title(f"{title}: mean ± std over seeds")
-        ax.legend(fontsize="small", ncols=min(len(laws), 3))
-        fig.tight_layout()
+        fig.legend(fontsize="small", loc="outside right upper")   # beside the bars, never over them
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=120)
         plt.close(fig)
