@@ -117,3 +117,8 @@ def test_the_command_line(tmp_path, capsys):
     assert "--animate needs a recorded run" in capsys.readouterr().err
     assert main(["run", "paper-linear", "--set", "simulation.duration=3", "--no-figures", "--animate",
                  "--out", str(out)]) == 0                                # a rerun replaces reformation's own files
+
+
+def test_a_frame_shows_the_nearest_recorded_instant():
+    a = Animator(hand_trajectory())                       # recorded every 0.05 s
+    assert [a.index(x) for x in (0.0, 0.024, 0.026, 0.074, 0.076, 4.0, 9.0)] == [0, 0, 1, 1, 2, 80, 80]

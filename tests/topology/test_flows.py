@@ -161,3 +161,14 @@ def test_the_cli_reports_a_large_edge_list(tmp_path, capsys):
     k = scipy_loop(5000, g.tail, g.head, 0)
     assert f"fixed-root resilience : {k - 1}  (after any" in out
     assert "arc-disjoint walk" in out and "checked: yes" in out
+
+
+def test_a_sparse_report_of_an_unreached_agent_has_no_stable_step():
+    """The dense report's convention: an agent the root never drives leaves a mode that does not decay."""
+    from reformation.topology.formats import Graph
+    from reformation.topology.report import graph_report
+
+    path = [(i, i + 1) for i in range(68)] + [(i + 1, i) for i in range(68)]       # agents 1..69, agent 70 alone
+    r = graph_report(Graph(70, np.array(path)), 1)
+    assert r["reaches_all"] is False and r["step_bound_spectral"] == 0.0
+    assert any("no positive gain*dt" in w for w in r["warnings"])

@@ -51,8 +51,7 @@ class FormationParallelEnv(ParallelEnv):
 
     def reset(self, seed=None, options=None):
         obs = self.core.reset(seed=seed)
-        for i, a in enumerate(self.possible_agents):
-            self._act_space.seed(None if seed is None else seed + i + 1)
+        self._act_space.seed(None if seed is None else seed + 1)     # one space shared by every agent
         self.agents = list(self.possible_agents)
         return self._split(obs), {a: {} for a in self.agents}
 

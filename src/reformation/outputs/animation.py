@@ -149,8 +149,13 @@ class Animator:
         self.background = self.fig.canvas.copy_from_bbox(self.fig.bbox)
 
     def index(self, time: float) -> int:
-        """The recorded index nearest to ``time``."""
-        return int(np.clip(np.searchsorted(self.t, time - 1e-9), 0, len(self.t) - 1)) if len(self.t) else 0
+        """The recorded index nearest to ``time`` (the earlier one on a tie)."""
+        if not len(self.t):
+            return 0
+        j = int(np.searchsorted(self.t, time))
+        if j > 0 and (j == len(self.t) or time - self.t[j - 1] <= self.t[j] - time):
+            return j - 1
+        return min(j, len(self.t) - 1)
 
     def draw(self, k: int) -> None:
         """Set the artists to recorded index ``k``."""

@@ -201,9 +201,8 @@ class _Lock:
         return self
 
     def __exit__(self, *exc):
-        if self.fh is not None:
+        if self.fh is not None:           # the file stays: unlinking it would let two later sweeps lock two files
             self.fh.close()
-        self.path.unlink(missing_ok=True)
 
 
 def _prepare(study, out: Path, force: bool) -> None:

@@ -133,6 +133,9 @@ def sparse_report(n: int, entries, root: int) -> dict:
     if not reach:
         warnings.append(f"root {root} does not reach agents {off[:10]}{' ...' if len(off) > 10 else ''}")
     bound, kind = sparse_step_bound(g, r0)
+    if not reach:                                       # a mode the root never drives: no step is stable
+        bound, kind = 0.0, "spectral"
+        warnings.append("no positive gain*dt gives a stable Euler step (a Laplacian mode does not decay)")
     d_max = int(g.in_degree().max()) if n else 0
     if kind != "spectral":
         warnings.append("directed graph: no exact sparse step bound; Gershgorin's sufficient 1 / max in-degree "
