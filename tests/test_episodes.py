@@ -64,3 +64,16 @@ def test_streams_split_along_the_batch_axis():
         np.testing.assert_array_equal(draws[b], np.random.default_rng([0, b]).random(4))
     with pytest.raises(ValueError, match="batch size 3"):
         EpisodeStreams(gens).random((2, 4))
+
+
+def test_a_negative_zero_std_is_zero():
+    """``--position-std=-0`` (found by tests/test_cli_fuzz.py): -0.0 passes ">= 0" but numpy's
+    normal refuses a scale whose sign bit is set; the rules hand on 0.0."""
+    import math
+
+    from reformation.studies.episodes import Randomization, simulate_episodes
+    from reformation.config.scenario import load_scenario
+
+    r = Randomization.from_table({"position_std": -0.0})
+    assert r.position_std == 0.0 and math.copysign(1.0, r.position_std) == 1.0
+    simulate_episodes(load_scenario("paper-linear", {"simulation.duration": 0.5}), 2, randomization=r)

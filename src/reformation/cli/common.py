@@ -48,7 +48,7 @@ def real(low: float = 0.0, *, strict: bool, unit: str = ""):
             raise argparse.ArgumentTypeError(f"must be {need}; got {text!r}") from None
         if not math.isfinite(value) or value < low or (strict and value == low):
             raise argparse.ArgumentTypeError(f"must be {need}; got {value!r}")
-        return value
+        return value + 0.0                      # -0.0 is 0.0 (numpy's normal refuses a scale of -0.0)
 
     parse.__name__ = "number"
     return parse

@@ -158,7 +158,7 @@ def number(*, gt: float | None = None, ge: float | None = None, lt: float | None
                                (lt, lambda v, b: v < b, "<"), (le, lambda v, b: v <= b, "<=")):
             if bound is not None and not ok(value, bound):
                 raise _fail(field, f"{sym} {bound}", value)
-        return int(value) if integer else float(value)
+        return int(value) if integer else float(value) + 0.0     # + 0.0: -0.0 becomes 0.0 (numpy refuses scale -0.0)
     return rule
 
 
