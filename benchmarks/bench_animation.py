@@ -12,7 +12,6 @@ import os
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
 import sys
 import tempfile
 import time
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine, write_block  # noqa: E402
+from common import bench_main, machine  # noqa: E402
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "outputs.md"
 BEGIN, END = "<!-- bench_animation: begin -->", "<!-- bench_animation: end -->"
@@ -67,13 +66,7 @@ def run(n_agents: int = 10_000, n_obstacles: int = 100, duration: float = 10.0) 
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--write", action="store_true")
-    args = p.parse_args()
-    text = run()
-    print(text)
-    if args.write:
-        write_block(DOC, BEGIN, END, text)
+    bench_main(run, DOC, BEGIN, END, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

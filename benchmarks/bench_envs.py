@@ -13,7 +13,6 @@ import os
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import argparse
 import sys
 import time
 from pathlib import Path
@@ -21,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine, write_block  # noqa: E402
+from common import bench_main, machine  # noqa: E402
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "envs.md"
 BEGIN, END = "<!-- bench_envs: begin -->", "<!-- bench_envs: end -->"
@@ -62,13 +61,7 @@ def run() -> str:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--write", action="store_true", help=f"replace the block between the markers in {DOC}")
-    args = p.parse_args()
-    text = run()
-    print(text)
-    if args.write:
-        write_block(DOC, BEGIN, END, text)
+    bench_main(run, DOC, BEGIN, END, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

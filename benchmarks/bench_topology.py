@@ -11,7 +11,6 @@ Python allocations (tracemalloc) during ours.
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 import tracemalloc
@@ -20,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from common import machine, write_block  # noqa: E402
+from common import bench_main, machine  # noqa: E402
 
 DOC = Path(__file__).resolve().parents[1] / "docs" / "topology.md"
 BEGIN, END = "<!-- bench_topology: begin -->", "<!-- bench_topology: end -->"
@@ -80,13 +79,7 @@ def run(sizes=(1_000, 10_000, 100_000)) -> str:
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--write", action="store_true")
-    args = p.parse_args()
-    text = run()
-    print(text)
-    if args.write:
-        write_block(DOC, BEGIN, END, text)
+    bench_main(run, DOC, BEGIN, END, __doc__.splitlines()[0])
 
 
 if __name__ == "__main__":

@@ -66,3 +66,17 @@ def write_block(doc, begin: str, end: str, text: str, *, heading: str | None = N
             raise SystemExit(f"{doc}: markers {begin} ... {end} not found")
         new = content.rstrip("\n") + f"\n\n{heading}\n\n{block}\n"
     doc.write_text(new)
+
+
+def bench_main(run, doc, begin: str, end: str, description: str) -> None:
+    """The command line of a benchmark that fills a marked block of a doc: print ``run()``'s
+    Markdown; with ``--write``, put it between the markers ``begin`` and ``end`` of ``doc``."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--write", action="store_true", help=f"replace the block between the markers in {doc}")
+    args = p.parse_args()
+    text = run()
+    print(text)
+    if args.write:
+        write_block(doc, begin, end, text)

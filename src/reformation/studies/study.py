@@ -99,6 +99,7 @@ class Study:
     cells: tuple[Cell, ...]
     cell_scenarios: tuple[Scenario, ...] = field(repr=False)
     fingerprint: str = ""
+    column_types: dict = field(default_factory=dict, repr=False)   # the Arrow type of each design key
 
     def __len__(self) -> int:
         return len(self.cells)
@@ -266,7 +267,7 @@ def parse_study(raw: dict, *, base: str | Path | None = None, source: str = "stu
     study = Study(scenario=scenario, source=str(table["scenario"]), laws=laws, episodes=episodes, seed=seed,
                   randomization=randomization, grid={k: list(v) for k, v in grid.items()}, sample=sample, keys=keys,
                   cells=tuple(cells), cell_scenarios=tuple(scenarios))
-    _column_types(study)                                   # mixed value types refused here
+    object.__setattr__(study, "column_types", _column_types(study))   # mixed value types refused here
     object.__setattr__(study, "fingerprint", _fingerprint(study))
     return study
 
@@ -386,7 +387,7 @@ def cell_columns(study: Study, cell: Cell, cols: dict):
     cols = dict(cols)
     null = set(cols.pop("__null__", ()))
     n = len(cols["wall_time"])
-    types = _column_types_cached(study)
+    types = study.column_types
     data = {"cell": pa.array(np.full(n, cell.index, np.int64)), "law": pa.array([cell.law] * n, pa.string()),
             "episode": pa.array(np.arange(n, dtype=np.int64))}
     for key in study.keys:
@@ -410,11 +411,3 @@ def metric_arrays(cols: dict, null=None) -> dict:
         v = np.asarray(v)
         out[name] = pa.array(v, mask=np.isnan(v)) if name in null and v.dtype.kind == "f" else pa.array(v)
     return out
-
-
-def _column_types_cached(study: Study) -> dict:
-    cache = study.__dict__.get("_types")
-    if cache is None:
-        cache = _column_types(study)
-        object.__setattr__(study, "_types", cache)
-    return cache
