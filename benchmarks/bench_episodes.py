@@ -1,4 +1,4 @@
-"""Batched episodes of paper-linear: ms per step, steps/s, agent-steps/s and peak memory against B.
+"""Batched episodes of paper-linear on the NumPy engine: ms per step, steps/s, agent-steps/s and peak memory against B.
 
 Each row runs `steps` steps of `simulate_episodes` with record=False (online metrics only),
 beside the same number of steps of B = 1 run B times (the unbatched loop a user would write),
@@ -27,10 +27,11 @@ def _timed(s, B, rand):
 def run(batches=(1, 100, 1000, 10000), steps=200, loop_max=100, full_batch=10000) -> str:
     """Per-step cost from the difference of a ``steps`` and a ``2 * steps`` run (so set-up and
     the per-episode summary do not count), the fixed cost apart, and one full-length run."""
-    base = load_scenario("paper-linear")
+    numpy = {"simulation.backend": "numpy"}            # the NumPy engine (bench_compiled.py: the compiled one)
+    base = load_scenario("paper-linear", numpy)
     full = base.simulation.steps
-    short = load_scenario("paper-linear", {"simulation.duration": steps * 0.05})
-    long = load_scenario("paper-linear", {"simulation.duration": 2 * steps * 0.05})
+    short = load_scenario("paper-linear", {**numpy, "simulation.duration": steps * 0.05})
+    long = load_scenario("paper-linear", {**numpy, "simulation.duration": 2 * steps * 0.05})
     rand = Randomization(position_std=0.2, obstacle_position_std=0.2, obstacle_velocity_std=0.01)
     rows = []
     for B in batches:

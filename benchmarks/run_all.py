@@ -7,6 +7,7 @@ from datetime import date
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+import bench_compiled  # noqa: E402
 import bench_config  # noqa: E402
 import bench_episodes  # noqa: E402
 import bench_law  # noqa: E402
@@ -31,6 +32,9 @@ def main() -> None:
         "online metrics only, beside B separate runs of one episode each (per-step cost from "
         "runs of 200 and 400 steps), and one measured full-length run of 10,000 episodes.\n",
         bench_episodes.run(),
+        bench_compiled.HEADING + "\n",
+        bench_compiled.INTRO + "\n",
+        f"{bench_compiled.BEGIN}\n{bench_compiled.run()}{bench_compiled.END}\n",
         "## Large swarms: KD-tree paths beside the dense reference\n",
         "`benchmarks/bench_swarm.py`: `reformation.studies.swarm.lattice_swarm` (N agents on a lattice, "
         "about 3 links per agent, M linear obstacles, the paper law, eq. (3) estimates every 2 "

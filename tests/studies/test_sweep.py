@@ -171,10 +171,12 @@ def _parts(folder: Path) -> list[str]:
 
 
 def test_ctrl_c_leaves_complete_cells_and_a_rerun_completes_the_same_dataset(tmp_path):
-    """16 full-length cells (about 0.5 s each on two workers, 4 s in all); SIGINT as soon as the
-    first part file is there (rows are flushed every 2 s)."""
+    """16 full-length cells on the NumPy engine (about 0.5 s each on two workers, 4 s in all; the
+    compiled engine would finish them all before the first flush); SIGINT as soon as the first
+    part file is there (rows are flushed every 2 s)."""
     study = tmp_path / "study.toml"
-    study.write_text(STUDY.format(duration=150.0).replace("[0.4, 0.8]", "[0.3, 0.4, 0.6, 0.8]"))
+    study.write_text(STUDY.format(duration=150.0).replace("[0.4, 0.8]", "[0.3, 0.4, 0.6, 0.8]")
+                     + '"simulation.backend" = ["numpy"]\n')
     out = tmp_path / "out"
     proc = subprocess.Popen([str(BIN / "reformation"), "sweep", str(study), "--out", str(out), "--workers", "2"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)

@@ -158,6 +158,7 @@ def _monte_carlo(scenario, episodes: int, randomization, folder) -> str:
 
     from reformation.core.files import atomic_write_bytes
     from reformation.outputs.save import scenario_toml
+    from reformation.sim.compiled import engine_of
     from reformation.studies.study import metric_arrays, run_cell
     from reformation.studies.summary import SUMMARY_METRICS, aggregate_columns
 
@@ -168,7 +169,9 @@ def _monte_carlo(scenario, episodes: int, randomization, folder) -> str:
     pq.write_table(table, buf)
     agg = aggregate_columns(cols)
     rnd = dataclasses.asdict(randomization)
-    metrics = {"scenario": scenario.name, "law": scenario.avoidance.law, "seed": seed, "randomization": rnd, **agg}
+    engine, note = engine_of(scenario, episodes)
+    metrics = {"scenario": scenario.name, "law": scenario.avoidance.law, "seed": seed, "randomization": rnd,
+               "engine": engine, "engine_note": note, **agg}
     atomic_write_bytes(folder / "episodes.parquet", buf.getvalue())
     atomic_write_bytes(folder / "scenario.toml", scenario_toml(scenario).encode())
     atomic_write_bytes(folder / "metrics.json", (json.dumps(metrics, indent=2) + "\n").encode())
@@ -184,6 +187,7 @@ def _monte_carlo(scenario, episodes: int, randomization, folder) -> str:
         return text + (f" (n={n})" if n != episodes else "")
 
     rows = [("law", scenario.avoidance.law),
+            ("engine", engine + (f" (not compiled: {note})" if note else "")),
             ("randomization", ", ".join(f"{k}={v:g}" for k, v in rnd.items() if v) or "none"),
             ("collision rate [95% CI]", rate("collision_rate")),
             ("restored rate [95% CI]", rate("restored_rate"))]

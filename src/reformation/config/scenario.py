@@ -159,6 +159,9 @@ class SimulationConfig:
     neighbor_search: str = _f("auto", one_of("auto", "dense", "tree"),
                               "agent-obstacle and agent-agent pairs: KD-tree or all distances (same results); "
                               "auto: the tree for large swarms")
+    backend: str = _f("auto", one_of("auto", "numpy", "compiled"),
+                      "engine: numpy (the reference), compiled (numba; batched small formations, the features "
+                      "docs/performance.md lists), auto: compiled where it applies", unit="")
 
     @property
     def steps(self) -> int:

@@ -103,8 +103,12 @@ def formation_velocity(
     shifted = positions - offsets[None]          # xi_i = p_i - Delta_i
     i, j = arcs[:, 0], arcs[:, 1]
     if received is None and operator is not None:
-        return gain * _operator_velocity(shifted, arcs, arc_active, operator)
-    if received is None and n <= sizes.CONSENSUS_DENSE_MAX_AGENTS and np.unique(i * n + j).size == i.size:
+        if operator.dense is None:
+            return gain * _operator_velocity(shifted, arcs, arc_active, operator)
+        # a small formation: the sums over the arcs in arc order, eq. (2) as written, which is
+        # also the compiled engine's order (a matrix product's rounding differs in the last bit,
+        # and a sensitive closed loop, a saturated unicycle, amplifies that)
+    elif received is None and n <= sizes.CONSENSUS_DENSE_MAX_AGENTS and np.unique(i * n + j).size == i.size:
         # small formations (arcs without repeats): the real-time adjacency as dense
         # (B, N, N) weights, one matmul
         w = np.zeros((positions.shape[0], n, n))
@@ -127,7 +131,8 @@ def _operator_velocity(shifted, arcs, arc_active, operator):
         out = (operator.matrix @ cols).reshape(n, B, 2).transpose(1, 0, 2) - operator.degree[None, :, None] * shifted
     down_b, down_e = np.nonzero(~np.asarray(arc_active, dtype=bool))     # no copy for a bool array
     if down_b.size:
-        rows = np.unique(down_b * n + arcs[down_e, 0])               # flat (episode, receiver)
+        keys = down_b * n + arcs[down_e, 0]          # flat (episode, receiver), already sorted: nonzero
+        rows = keys[np.r_[True, keys[1:] != keys[:-1]]]  # runs row-major and the arcs are sorted by receiver
         rb, ri = np.divmod(rows, n)
         start, counts = operator.indptr[ri], operator.indptr[ri + 1] - operator.indptr[ri]
         owner = np.repeat(np.arange(len(rows)), counts)

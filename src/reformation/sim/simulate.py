@@ -9,7 +9,9 @@ import numpy as np
 
 from reformation.config.scenario import Scenario
 from reformation.metrics import EpisodeTable
+from reformation.config.validation import InputError
 from reformation.sim.analysis import run_analysis
+from reformation.sim.compiled import simulate_compiled, why_not_compiled
 from reformation.sim.model import Model, build_model, initial_state
 from reformation.sim.rollout import MetricsObserver, rollout
 from reformation.sim.trajectory import Trajectory, TrajectoryRecorder
@@ -26,13 +28,27 @@ class SimulationResult:
     ``(B,)`` arrays: ``pandas.DataFrame(result.table.rows)``), with per-agent and per-link
     arrays beside it (``table.arrays``). ``analysis`` holds what ``reformation run`` prints beside the metrics: the resilience
     Theorem 2 predicts, the step bounds, and the intruders' effect (computed on first use).
+    ``episode_metrics`` given as ``None`` is built from ``table`` on first use (a batch of
+    10,000 episodes that only needs the table's columns does not build 10,000 dicts).
+    ``engine`` says which engine ran (``simulation.backend``), ``engine_note`` why not the
+    compiled one where it did not.
     """
 
     scenario: Scenario
-    episode_metrics: list
+    episode_metrics: list | None
     trajectory: Trajectory | dict = field(default_factory=dict)
     model: Model | None = None
     table: EpisodeTable | None = None
+    engine: str = "numpy"                 # which engine ran: "numpy" or "compiled" (simulation.backend)
+    engine_note: str | None = None        # why the compiled engine did not run, where it did not
+
+    def _get_episode_metrics(self) -> list:
+        if self._episode_metrics is None and self.table is not None:
+            self._episode_metrics = self.table.to_dicts()
+        return self._episode_metrics
+
+    def _set_episode_metrics(self, value) -> None:
+        self._episode_metrics = value
 
     @property
     def metrics(self) -> dict:
@@ -45,9 +61,15 @@ class SimulationResult:
         return run_analysis(self.scenario, self.metrics)
 
 
+# one dict per episode, built when first read (the dataclass's __init__ goes through the setter)
+SimulationResult.episode_metrics = property(SimulationResult._get_episode_metrics,
+                                            SimulationResult._set_episode_metrics)
+
+
 def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarray | None = None,
              record: bool = True, progress: bool = False, rng=None,
-             obstacle_specs: list | None = None, metrics=None, observers=()) -> SimulationResult:
+             obstacle_specs: list | None = None, metrics=None, observers=(),
+             threads: int | None = None) -> SimulationResult:
     """Run ``scenario`` for ``simulation.duration`` and return metrics and trajectory.
 
     ``record=False`` keeps only the online metrics (memory independent of run length).
@@ -56,7 +78,9 @@ def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarra
     stream per episode. ``obstacle_specs``: see :func:`~reformation.sim.model.build_model`.
     ``metrics``: the metric classes or names to compute (default: the registered set);
     ``observers``: more rollout observers (``update(k, state, info, error)``), called after
-    the metrics and the recorder.
+    the metrics and the recorder. ``simulation.backend`` picks the engine
+    (:mod:`reformation.sim.compiled`); ``threads``: the compiled engine's threads (default:
+    the CPUs this process may use).
 
     Examples
     --------
@@ -71,12 +95,25 @@ def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarra
     if rng is None:
         rng = np.random.default_rng(s.simulation.seed)
     state = initial_state(model, initial_positions)
-    observer = MetricsObserver(model, state.positions.shape[0], metrics=metrics)
+    B = state.positions.shape[0]
+    backend = s.simulation.backend
+    note = None
+    if backend != "numpy":
+        note = why_not_compiled(model, batch=B, record=record, rng=rng, metrics=metrics, observers=observers)
+        if note is None:
+            table = simulate_compiled(model, state, rng, threads=threads)
+            return SimulationResult(scenario=s, episode_metrics=None, model=model,
+                                    table=table, engine="compiled")
+        if backend == "compiled":
+            raise InputError(f"simulation.backend = 'compiled' does not cover this run: {note}; "
+                             f"use 'auto' (falls back to numpy) or 'numpy'")
+    observer = MetricsObserver(model, B, metrics=metrics)
     recorder = None
     if record:
         recorder = TrajectoryRecorder(model, every=s.simulation.record_every, steps=s.simulation.steps)
     rollout(model, state, rng, observers=[o for o in (observer, recorder, *observers) if o is not None],
             progress=progress, label=s.name)
     table = observer.finalize()
-    return SimulationResult(scenario=s, episode_metrics=table.to_dicts(model.link_pairs),
-                            trajectory=recorder.finalize() if recorder else {}, model=model, table=table)
+    return SimulationResult(scenario=s, episode_metrics=None,
+                            trajectory=recorder.finalize() if recorder else {}, model=model, table=table,
+                            engine="numpy", engine_note=note)

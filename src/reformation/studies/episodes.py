@@ -71,8 +71,11 @@ class EpisodeStreams:
 
 def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,
                       randomization: Randomization = Randomization(), record: bool = False,
-                      progress: bool = False) -> SimulationResult:
+                      progress: bool = False, threads: int | None = None) -> SimulationResult:
     """Run ``episodes`` (a count, or the episode indices) of ``scenario`` as one batch.
+
+    ``simulation.backend`` picks the engine (the compiled one where it applies: ``auto``);
+    ``threads``: the compiled engine's threads (default: the CPUs this process may use).
 
     Returns a :class:`~reformation.sim.SimulationResult` whose ``episode_metrics``
     follow the order of ``episodes``. ``seed`` defaults to ``simulation.seed``.
@@ -100,4 +103,4 @@ def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,
             spec["velocity"] = np.asarray(spec["velocity"], float) + dv
         specs.append(spec)
     return simulate(scenario, initial_positions=positions, record=record, progress=progress,
-                    rng=EpisodeStreams(gens), obstacle_specs=specs)
+                    rng=EpisodeStreams(gens), obstacle_specs=specs, threads=threads)

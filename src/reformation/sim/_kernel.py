@@ -1,0 +1,736 @@
+"""The compiled engine's kernel: whole episodes of a small formation, one after another,
+compiled by numba (:mod:`reformation.sim.compiled` prepares the arrays and reads the results).
+
+Each function here mirrors a stage of :mod:`reformation.sim.step` or a metric of
+:mod:`reformation.metrics` for one episode, with the same arithmetic in the same order
+where NumPy's order is known (so results agree to rounding: ``tests/sim/test_compiled.py``)
+and the same random draws in the same order from the episode's own generator.
+
+Parameters arrive packed: integers in ``ip`` and reals in ``fp``, at the indices named
+below (``I_*``, ``F_*``), filled by :func:`reformation.sim.compiled.pack`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# --- packed parameters ------------------------------------------------------------------
+
+(I_N, I_M, I_E, I_L, I_STEPS, I_LEADER, I_FEEDFORWARD, I_DWELL, I_SAMPLE_EVERY, I_ORACLE, I_LOSS_MODEL,
+ I_HOLD, I_DELAY, I_IDEAL, I_LAW, I_APPROACH_GATE, I_AVOIDING, I_AXIS_FACTOR, I_DYNAMICS, I_MEMORYLESS,
+ I_COUNT) = range(21)
+(F_DT, F_GAIN, F_TRACKING, F_RC, F_HYST, F_R, F_NOISE, F_MISSED, F_LOSS_P, F_G2B, F_B2G, F_LOSS_GOOD,
+ F_LOSS_BAD, F_ETA, F_PROT, F_Q, F_APF_K, F_APF_RHO0, F_APF_KV, F_APF_MAX, F_L, F_VMAX, F_WMAX,
+ F_AGENT_RADIUS, F_METRIC_PROT, F_SETTLE_TOL, F_RESTORE_TOL, F_COUNT) = range(28)
+
+LAW_NONE, LAW_SIGN, LAW_APF = 0, 1, 2
+LOSS_NONE, LOSS_BERNOULLI, LOSS_GILBERT_ELLIOTT = 0, 1, 2
+DYN_SINGLE, DYN_UNICYCLE = 0, 1
+STATIC, LINEAR, CIRCULAR, POLYLINE = 0, 1, 2, 3         # reformation.core.tracks.KINDS
+
+# per-episode outputs: reals, integers (columns of out_f, out_i)
+(O_MIN_CLEARANCE, O_MIN_SEP, O_SETTLE_TIME, O_PEAK, O_PEAK_AFTER, O_FINAL_EMAX, O_SUM_MAX, O_SUM_RMS,
+ O_FIRST_BREAK, O_WITHIN_SINCE, O_ALL_UP_SINCE, O_F_COUNT) = range(12)
+(O_COLLISIONS, O_COLLISION_STEPS, O_AGENT_COLLISIONS, O_MAX_OUTAGE, O_MAX_LINK_OUTAGE, O_LOST, O_SENT,
+ O_MAX_LOSS, O_FINAL_ALL_UP, O_ARCS_DOWN_END, O_I_COUNT) = range(11)
+# per-agent outputs (out_agent_f[..., c], out_agent_i[..., c]); per-arc and per-link counts
+A_MIN_CLEARANCE, A_EFFORT, A_PATH, A_F_COUNT = range(4)
+A_PROTECTION_STEPS, A_AVOID_STEPS, A_I_COUNT = range(3)
+E_BREAKS, E_RECOVERIES, E_COUNT = range(3)
+K_BREAKS, K_TRANSIENT, K_DOWN_END, K_COUNT = range(4)
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _sgn0(x):
+    return 1.0 if x >= 0 else -1.0
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _pairwise_sum(a, lo, n):
+    """NumPy's pairwise summation of ``a[lo:lo + n]`` (``pairwise_sum`` in its loops), for
+    ``n <= 128``."""
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += a[lo + i]
+        return res
+    if n <= 128:
+        r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+        r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+        i = 8
+        while i < n - (n % 8):
+            r0 += a[lo + i]
+            r1 += a[lo + i + 1]
+            r2 += a[lo + i + 2]
+            r3 += a[lo + i + 3]
+            r4 += a[lo + i + 4]
+            r5 += a[lo + i + 5]
+            r6 += a[lo + i + 6]
+            r7 += a[lo + i + 7]
+            i += 8
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        while i < n:
+            res += a[lo + i]
+            i += 1
+        return res
+    # NumPy splits longer runs in halves, recursively; formations here have at most 64 agents
+    # (compiled.MAX_AGENTS), and numba's cache cannot load recursive functions (it crashes)
+    raise ValueError("pairwise sums of more than 128 terms are not compiled")
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def numpy_sum(a):
+    """``a.sum()`` of a 1-D float array (at most 128 terms) as NumPy's add.reduce computes it:
+    its pairwise summation from ``0.0``."""
+    return _pairwise_sum(a, 0, a.shape[0])
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _tracks(b, t, kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg, seg_len,
+            cum, pos, vel):
+    """The obstacles' exact positions and velocities at ``t`` (``reformation.core.tracks.evaluate``)."""
+    M = kind.shape[0]
+    nseg = seg.shape[1]
+    for m in range(M):
+        k = kind[m]
+        if k == STATIC:
+            pos[m, 0], pos[m, 1] = origin[b, m, 0], origin[b, m, 1]
+            vel[m, 0], vel[m, 1] = 0.0, 0.0
+        elif k == LINEAR:
+            elapsed = max(t - t0[b, m], 0.0)
+            pos[m, 0] = origin[b, m, 0] + tvel[b, m, 0] * elapsed
+            pos[m, 1] = origin[b, m, 1] + tvel[b, m, 1] * elapsed
+            if t >= t0[b, m]:
+                vel[m, 0], vel[m, 1] = tvel[b, m, 0], tvel[b, m, 1]
+            else:
+                vel[m, 0], vel[m, 1] = 0.0, 0.0
+        elif k == CIRCULAR:
+            angle = omega[b, m] * t + phase[b, m]
+            rho = radius[b, m]
+            c, s = math.cos(angle), math.sin(angle)
+            pos[m, 0] = center[b, m, 0] + rho * c
+            pos[m, 1] = center[b, m, 1] + rho * s
+            rw = rho * omega[b, m]
+            vel[m, 0] = rw * -s
+            vel[m, 1] = rw * c
+        else:
+            if nseg == 0:
+                pos[m, 0], pos[m, 1] = vertices[m, 0, 0], vertices[m, 0, 1]
+                vel[m, 0], vel[m, 1] = 0.0, 0.0
+                continue
+            total = cum[m, nseg]
+            s = speed[b, m] * max(t - t0[b, m], 0.0)
+            moving = (t >= t0[b, m]) and (speed[b, m] > 0)
+            if loop[m]:
+                s = (s % total) if total > 0 else 0.0
+            else:
+                s = min(s, total)
+            moving = moving and (loop[m] or s < total)
+            idx = 0
+            for w in range(nseg):
+                if s >= cum[m, w + 1]:
+                    idx += 1
+            idx = min(idx, nseg - 1)
+            length = seg_len[m, idx]
+            dx = seg[m, idx, 0] / length if length > 0 else 0.0
+            dy = seg[m, idx, 1] / length if length > 0 else 0.0
+            along = s - cum[m, idx]
+            pos[m, 0] = vertices[m, idx, 0] + along * dx
+            pos[m, 1] = vertices[m, idx, 1] + along * dy
+            if moving:
+                vel[m, 0], vel[m, 1] = speed[b, m] * dx, speed[b, m] * dy
+            else:
+                vel[m, 0], vel[m, 1] = 0.0, 0.0
+
+
+_LOW, _HIGH = 1.0 - 1e-14, 1.0 + 1e-14
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _sqrt_le(d2, r, r2):
+    """``sqrt(d2) <= r`` exactly as computed with the square root (``r2 = r * r``), taking the
+    root only within rounding of the boundary."""
+    if d2 < r2 * _LOW:
+        return True
+    if d2 > r2 * _HIGH:
+        return False
+    return math.sqrt(d2) <= r
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _sqrt_lt(d2, r, r2):
+    """``sqrt(d2) < r`` exactly as computed with the square root (see :func:`_sqrt_le`)."""
+    if d2 < r2 * _LOW:
+        return True
+    if d2 > r2 * _HIGH:
+        return False
+    return math.sqrt(d2) < r
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _wrap_angle(a):
+    """``reformation.dynamics.base.wrap_angle`` of one angle."""
+    if a > -math.pi and a <= math.pi:
+        return a
+    out = math.pi - ((math.pi - a) % (2 * math.pi))
+    if out <= -math.pi:
+        out += 2 * math.pi
+    return out
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _sinc_half(phi):
+    """``np.sinc((0.5 phi) / pi)`` as NumPy computes it."""
+    y = math.pi * ((0.5 * phi) / math.pi)
+    if y == 0:
+        y = 2.220446049250313e-16
+    return math.sin(y) / y
+
+
+@njit(cache=True, nogil=True, error_model='numpy')
+def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, stop_tx, ref_pos, ref_vel,
+                 kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg, seg_len, cum,
+                 obstacle_radius, pos0, head0, out_f, out_i, out_agent_f, out_agent_i, out_arc, out_link, traj):
+    """Episodes ``b0 .. b1 - 1``, each from its start to ``simulation.steps``, drawing from
+    ``gen`` in the order of :func:`reformation.sim.step.step`; results into the ``out_*``
+    arrays at row ``b``; ``traj`` ``(B, steps + 1, N, 2)``, unless it is empty, gets the
+    positions at every step."""
+    keep = traj.shape[0] > 0
+    N, M, E, L = ip[I_N], ip[I_M], ip[I_E], ip[I_L]
+    steps, leader = ip[I_STEPS], ip[I_LEADER]
+    dt, gain, Rc, R = fp[F_DT], fp[F_GAIN], fp[F_RC], fp[F_R]
+    span = ip[I_DELAY] + 1
+    law = ip[I_LAW]
+    ideal = ip[I_IDEAL] == 1
+    noise, missed_p = fp[F_NOISE], fp[F_MISSED]
+    loss_model = ip[I_LOSS_MODEL]
+    n_pairs = N * (N - 1) // 2
+    Rc2, R2 = Rc * Rc, R * R
+    hyst_r = Rc - fp[F_HYST]
+    hyst_r2 = hyst_r * hyst_r
+    memoryless, dwell = ip[I_MEMORYLESS] == 1, ip[I_DWELL]
+    oracle, sample_every, hold = ip[I_ORACLE] == 1, ip[I_SAMPLE_EVERY], ip[I_HOLD] == 1
+    loss_p, g2b, b2g, loss_good, loss_bad = fp[F_LOSS_P], fp[F_G2B], fp[F_B2G], fp[F_LOSS_GOOD], fp[F_LOSS_BAD]
+    tracking, feedforward = fp[F_TRACKING], ip[I_FEEDFORWARD] == 1
+    avoiding, axis_factor, approach_gate = ip[I_AVOIDING] == 1, ip[I_AXIS_FACTOR] == 1, ip[I_APPROACH_GATE] == 1
+    eta, prot_r, q_clip = fp[F_ETA], fp[F_PROT], fp[F_Q]
+    apf_k, apf_rho0, apf_kv, apf_max = fp[F_APF_K], fp[F_APF_RHO0], fp[F_APF_KV], fp[F_APF_MAX]
+    unicycle, ell, vmax, wmax = ip[I_DYNAMICS] == DYN_UNICYCLE, fp[F_L], fp[F_VMAX], fp[F_WMAX]
+    agent_r = fp[F_AGENT_RADIUS]
+    agent_r2 = agent_r * agent_r
+    metric_prot = fp[F_METRIC_PROT]
+    metric_prot2 = metric_prot * metric_prot
+    settle_tol, restore_tol = fp[F_SETTLE_TOL], fp[F_RESTORE_TOL]
+    hit_r2 = np.empty(M)
+    for m in range(M):
+        hit_r2[m] = obstacle_radius[m] * obstacle_radius[m]
+    min_d2_agent = np.empty(N)
+    effort = np.empty(N)
+    path = np.empty(N)
+    prot_steps = np.empty(N, np.int64)
+    avoid_steps = np.empty(N, np.int64)
+
+    p = np.empty((N, 2))
+    theta = np.empty(N)
+    xi = np.empty((N, 2))
+    nominal = np.empty((N, 2))
+    u_obs = np.empty((N, 2))
+    applied = np.empty((N, 2))
+    err = np.empty(N)
+    err2 = np.empty(N)
+    obs_pos = np.empty((M, 2))
+    obs_vel = np.empty((M, 2))
+    d_arc = np.empty(E)
+    up = np.empty(E, np.bool_)
+    streak = np.empty(E, np.int64)
+    prev_up = np.empty(E, np.bool_)
+    active = np.empty(E, np.bool_)
+    lost = np.empty(E, np.bool_)
+    silent = np.empty(E, np.bool_)
+    value = np.empty((E, 2))
+    term_x = np.empty(E)
+    term_y = np.empty(E)
+    first_arc = np.zeros(N + 1, np.int64)        # the arcs of receiver i: first_arc[i] .. first_arc[i + 1] - 1
+    for e in range(E):
+        first_arc[arcs[e, 0] + 1] += 1
+    for i in range(N):
+        first_arc[i + 1] += first_arc[i]
+    history = np.empty((span, N, 2))
+    bad = np.empty(E, np.bool_)
+    held = np.empty((E, 2))
+    have_held = np.empty(E, np.bool_)
+    draws = np.empty(E)
+    s_pos = np.empty((N, M, 2))
+    s_time = np.empty((N, M))
+    s_vel = np.empty((N, M, 2))
+    s_count = np.empty((N, M), np.int8)
+    in_range = np.empty((N, M), np.bool_)
+    meas = np.empty((N, M, 2))
+    missed = np.empty((N, M), np.bool_)
+    perc_pos = np.empty((N, M, 2))
+    perc_vel = np.empty((N, M, 2))
+    known = np.empty((N, M), np.bool_)
+    in_hit = np.empty((N, M), np.bool_)
+    in_agent_hit = np.empty(max(n_pairs, 1), np.bool_)
+    link_down = np.empty(L, np.bool_)
+    prev_link_down = np.empty(L, np.bool_)
+
+    for b in range(b0, b1):
+        for i in range(N):
+            p[i, 0], p[i, 1] = pos0[b, i, 0], pos0[b, i, 1]
+            theta[i] = head0[b, i]
+        for e in range(E):
+            dx = p[arcs[e, 0], 0] - p[arcs[e, 1], 0]
+            dy = p[arcs[e, 0], 1] - p[arcs[e, 1], 1]
+            up[e] = _sqrt_le(dx * dx + dy * dy, Rc, Rc2)
+            streak[e] = 0
+            bad[e] = False
+            held[e, 0], held[e, 1] = 0.0, 0.0
+            have_held[e] = False
+        for h in range(span):
+            for i in range(N):
+                history[h, i, 0] = p[i, 0] - offsets[i, 0]
+                history[h, i, 1] = p[i, 1] - offsets[i, 1]
+        comm_k = 0
+        for i in range(N):
+            for m in range(M):
+                s_pos[i, m, 0] = s_pos[i, m, 1] = 0.0
+                s_time[i, m] = 0.0
+                s_vel[i, m, 0] = s_vel[i, m, 1] = 0.0
+                s_count[i, m] = 0
+        # metric state
+        min_d2_sep = np.inf
+        collisions = collision_steps = agent_collisions = 0
+        for i in range(N):
+            min_d2_agent[i] = np.inf
+            effort[i] = 0.0
+            path[i] = 0.0
+            prot_steps[i] = 0
+            avoid_steps[i] = 0
+        for e in range(E):
+            out_arc[b, e, E_BREAKS] = 0
+            out_arc[b, e, E_RECOVERIES] = 0
+        for ll in range(L):
+            out_link[b, ll, K_BREAKS] = 0
+            out_link[b, ll, K_TRANSIENT] = 0
+            prev_link_down[ll] = False
+        settle_time = np.nan
+        settled = False
+        peak = peak_after = sum_max = sum_rms = 0.0
+        emax = 0.0
+        all_up = True
+        max_outage = max_link_outage = 0
+        first_break = np.nan
+        n_lost = n_sent = max_loss = 0
+        within_since = np.nan
+        all_up_since = np.nan
+
+        for k in range(steps + 1):
+            t = k * dt
+            if keep:
+                for i in range(N):
+                    traj[b, k, i, 0], traj[b, k, i, 1] = p[i, 0], p[i, 1]
+            # --- obstacles
+            _tracks(b, t, kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg,
+                    seg_len, cum, obs_pos, obs_vel)
+            # --- links, eq. (11)
+            for e in range(E):
+                dx = p[arcs[e, 0], 0] - p[arcs[e, 1], 0]
+                dy = p[arcs[e, 0], 1] - p[arcs[e, 1], 1]
+                d_arc[e] = dx * dx + dy * dy              # squared; compared through _sqrt_le
+            if memoryless:
+                for e in range(E):
+                    up[e] = _sqrt_le(d_arc[e], Rc, Rc2)
+            else:
+                for e in range(E):
+                    restorable = _sqrt_le(d_arc[e], hyst_r, hyst_r2)
+                    st = streak[e] + 1 if (not up[e]) and restorable else 0
+                    if up[e]:
+                        now = _sqrt_le(d_arc[e], Rc, Rc2)
+                    else:
+                        now = restorable and st > dwell
+                    up[e] = now
+                    streak[e] = 0 if now else st
+            # --- sensing, eq. (3)
+            if oracle:
+                for i in range(N):
+                    for m in range(M):
+                        perc_pos[i, m, 0], perc_pos[i, m, 1] = obs_pos[m, 0], obs_pos[m, 1]
+                        perc_vel[i, m, 0], perc_vel[i, m, 1] = obs_vel[m, 0], obs_vel[m, 1]
+                        dx = obs_pos[m, 0] - p[i, 0]
+                        dy = obs_pos[m, 1] - p[i, 1]
+                        known[i, m] = _sqrt_le(dx * dx + dy * dy, R, R2)
+            else:
+                if k % sample_every == 0:
+                    for i in range(N):
+                        for m in range(M):
+                            dx = obs_pos[m, 0] - p[i, 0]
+                            dy = obs_pos[m, 1] - p[i, 1]
+                            in_range[i, m] = _sqrt_le(dx * dx + dy * dy, R, R2)
+                            meas[i, m, 0], meas[i, m, 1] = obs_pos[m, 0], obs_pos[m, 1]
+                            missed[i, m] = False
+                    if noise > 0:
+                        for i in range(N):
+                            for m in range(M):
+                                if in_range[i, m]:
+                                    meas[i, m, 0] = meas[i, m, 0] + gen.normal(0.0, noise)
+                                    meas[i, m, 1] = meas[i, m, 1] + gen.normal(0.0, noise)
+                    if missed_p > 0:
+                        for i in range(N):
+                            for m in range(M):
+                                if in_range[i, m]:
+                                    missed[i, m] = gen.random() < missed_p
+                    for i in range(N):
+                        for m in range(M):
+                            seen = in_range[i, m] and not missed[i, m]
+                            elapsed = t - s_time[i, m]
+                            if s_count[i, m] >= 1 and seen and elapsed > 0:
+                                s_vel[i, m, 0] = (meas[i, m, 0] - s_pos[i, m, 0]) / elapsed
+                                s_vel[i, m, 1] = (meas[i, m, 1] - s_pos[i, m, 1]) / elapsed
+                            if seen:
+                                s_count[i, m] = min(s_count[i, m] + 1, 2)
+                                s_pos[i, m, 0], s_pos[i, m, 1] = meas[i, m, 0], meas[i, m, 1]
+                                s_time[i, m] = t
+                            elif not in_range[i, m]:
+                                s_count[i, m] = 0
+                for i in range(N):
+                    for m in range(M):
+                        known[i, m] = s_count[i, m] >= 2
+                        ago = t - s_time[i, m]
+                        perc_pos[i, m, 0] = s_pos[i, m, 0] + s_vel[i, m, 0] * ago
+                        perc_pos[i, m, 1] = s_pos[i, m, 1] + s_vel[i, m, 1] * ago
+                        perc_vel[i, m, 0], perc_vel[i, m, 1] = s_vel[i, m, 0], s_vel[i, m, 1]
+            # --- communication
+            for i in range(N):
+                xi[i, 0] = p[i, 0] - offsets[i, 0]
+                xi[i, 1] = p[i, 1] - offsets[i, 1]
+            if ideal:
+                for e in range(E):
+                    active[e] = up[e]
+                    lost[e] = False
+                    silent[e] = False
+                    value[e, 0], value[e, 1] = xi[arcs[e, 1], 0], xi[arcs[e, 1], 1]
+            else:
+                if span == 1:
+                    slot = -1
+                else:
+                    for i in range(N):
+                        history[comm_k % span, i, 0], history[comm_k % span, i, 1] = xi[i, 0], xi[i, 1]
+                    slot = (comm_k + 1) % span
+                if loss_model == LOSS_BERNOULLI:
+                    for e in range(E):
+                        lost[e] = gen.random() < loss_p
+                elif loss_model == LOSS_GILBERT_ELLIOTT:
+                    for e in range(E):
+                        draws[e] = gen.random()
+                    for e in range(E):
+                        bad[e] = draws[e] >= b2g if bad[e] else draws[e] < g2b
+                    for e in range(E):
+                        lost[e] = gen.random() < (loss_bad if bad[e] else loss_good)
+                else:
+                    for e in range(E):
+                        lost[e] = False
+                for e in range(E):
+                    j = arcs[e, 1]
+                    if slot < 0:
+                        mx, my = xi[j, 0], xi[j, 1]
+                    else:
+                        mx, my = history[slot, j, 0], history[slot, j, 1]
+                    sending = t < stop_tx[j]
+                    delivered = up[e] and sending and not lost[e]
+                    if hold:
+                        if delivered:
+                            held[e, 0], held[e, 1] = mx, my
+                        have_held[e] = have_held[e] or delivered
+                        active[e] = up[e] and have_held[e]
+                        value[e, 0], value[e, 1] = held[e, 0], held[e, 1]
+                    else:
+                        active[e] = delivered
+                        value[e, 0], value[e, 1] = mx, my
+                    lost[e] = up[e] and sending and lost[e]
+                    silent[e] = up[e] and not sending
+                comm_k += 1
+            # --- consensus, eq. (2), and the leader
+            # each receiver's terms summed as np.add.reduceat sums a segment: the first term
+            # plus the pairwise sum of the others (the NumPy engine's scatter_add)
+            for e in range(E):
+                i = arcs[e, 0]
+                a = 1.0 if active[e] else 0.0
+                term_x[e] = (value[e, 0] - xi[i, 0]) * a
+                term_y[e] = (value[e, 1] - xi[i, 1]) * a
+            for i in range(N):
+                lo, hi = first_arc[i], first_arc[i + 1]
+                if hi > lo:
+                    nominal[i, 0] = gain * (term_x[lo] + _pairwise_sum(term_x, lo + 1, hi - lo - 1))
+                    nominal[i, 1] = gain * (term_y[lo] + _pairwise_sum(term_y, lo + 1, hi - lo - 1))
+                else:
+                    nominal[i, 0] = 0.0
+                    nominal[i, 1] = 0.0
+            rvx, rvy = ref_vel[k, 0], ref_vel[k, 1]
+            drive_x = rvx + tracking * (ref_pos[k, 0] - p[leader, 0])
+            drive_y = rvy + tracking * (ref_pos[k, 1] - p[leader, 1])
+            if feedforward:
+                for i in range(N):
+                    nominal[i, 0] = nominal[i, 0] + rvx
+                    nominal[i, 1] = nominal[i, 1] + rvy
+                nominal[leader, 0] += drive_x - rvx
+                nominal[leader, 1] += drive_y - rvy
+            else:
+                nominal[leader, 0] += drive_x
+                nominal[leader, 1] += drive_y
+            # --- avoidance
+            for i in range(N):
+                ux = uy = 0.0
+                first = True
+                for m in range(M):
+                    px, py = 0.0, 0.0
+                    if law == LAW_SIGN and known[i, m]:
+                        Px = perc_pos[i, m, 0] - p[i, 0]
+                        Py = perc_pos[i, m, 1] - p[i, 1]
+                        Vx = nominal[i, 0] - perc_vel[i, m, 0]
+                        Vy = nominal[i, 1] - perc_vel[i, m, 1]
+                        cr = Vx * Py - Vy * Px if avoiding else Px * Vy - Py * Vx
+                        s = _sgn0(cr)
+                        if axis_factor:
+                            H, J = _sgn0(Px * Vx * Vy), _sgn0(Py * Vy * Vx)
+                        else:
+                            H, J = _sgn0(Vy), _sgn0(Vx)
+                        cross = Px * Vy - Py * Vx
+                        spd = math.sqrt(Vx * Vx + Vy * Vy)
+                        md = abs(cross) / spd if spd > 1e-12 else np.inf
+                        gate = md <= prot_r
+                        if approach_gate:
+                            gate = gate and (Px * Vx + Py * Vy) > 0
+                        if gate:
+                            px = eta * (s * H) / max(abs(Px), q_clip)
+                            py = eta * (-s * J) / max(abs(Py), q_clip)
+                    elif law == LAW_APF and known[i, m]:
+                        Xx = p[i, 0] - perc_pos[i, m, 0]
+                        Xy = p[i, 1] - perc_pos[i, m, 1]
+                        rho = math.hypot(Xx, Xy)
+                        if rho <= apf_rho0:
+                            ex = Xx / (rho if rho > 0 else 1.0)
+                            ey = Xy / (rho if rho > 0 else 1.0)
+                            rf = max(rho, 1e-6)
+                            excess = 1.0 / rf - 1.0 / apf_rho0
+                            mag = apf_k * excess / (rf * rf)
+                            if apf_kv > 0:
+                                Vx = nominal[i, 0] - perc_vel[i, m, 0]
+                                Vy = nominal[i, 1] - perc_vel[i, m, 1]
+                                appr = max(0.0, -(ex * Vx + ey * Vy))
+                                mag = mag + apf_kv * appr * excess
+                            px, py = mag * ex, mag * ey
+                    if first:
+                        ux, uy = px, py
+                        first = False
+                    else:
+                        ux += px
+                        uy += py
+                if law == LAW_APF:
+                    nrm = math.hypot(ux, uy)
+                    if nrm > apf_max:
+                        sc = apf_max / nrm
+                        ux, uy = ux * sc, uy * sc
+                u_obs[i, 0], u_obs[i, 1] = ux, uy
+            # --- the metrics of this frame (state before the step, command from it)
+            for i in range(N):
+                rx = (p[i, 0] - p[leader, 0]) - (offsets[i, 0] - offsets[leader, 0])
+                ry = (p[i, 1] - p[leader, 1]) - (offsets[i, 1] - offsets[leader, 1])
+                err[i] = math.sqrt(rx * rx + ry * ry)
+                err2[i] = err[i] * err[i]
+            # --- dynamics (applied velocity into ``applied``, next state into p, theta)
+            for i in range(N):
+                stopped = t >= stop_move[i]
+                dxv = 0.0 if stopped else nominal[i, 0] + u_obs[i, 0]
+                dyv = 0.0 if stopped else nominal[i, 1] + u_obs[i, 1]
+                if not unicycle:
+                    applied[i, 0], applied[i, 1] = dxv, dyv
+                else:
+                    c, s = math.cos(theta[i]), math.sin(theta[i])
+                    v = c * dxv + s * dyv
+                    w = (-s * dxv + c * dyv) / ell
+                    v = min(max(v, -vmax), vmax)
+                    w = min(max(w, -wmax), wmax)
+                    phi = w * dt
+                    half = theta[i] + 0.5 * phi
+                    sc = _sinc_half(phi)
+                    across = ell * w
+                    c2, s2 = math.cos(half), math.sin(half)
+                    applied[i, 0] = sc * (v * c2 - across * s2)
+                    applied[i, 1] = sc * (v * s2 + across * c2)
+                    if stopped:
+                        applied[i, 0], applied[i, 1] = 0.0, 0.0
+                    elif k < steps:
+                        theta[i] = _wrap_angle(theta[i] + phi)
+            # proximity (dense path); minima of squared distances (the root of the minimum is
+            # the minimum of the roots: sqrt is monotonic and correctly rounded)
+            if M > 0:
+                any_hit = False
+                for i in range(N):
+                    near2 = np.inf
+                    prot = False
+                    for m in range(M):
+                        dx = p[i, 0] - obs_pos[m, 0]
+                        dy = p[i, 1] - obs_pos[m, 1]
+                        d2 = dx * dx + dy * dy
+                        near2 = min(near2, d2)
+                        hit = _sqrt_lt(d2, obstacle_radius[m], hit_r2[m])
+                        if hit and (k == 0 or not in_hit[i, m]):
+                            collisions += 1
+                        in_hit[i, m] = hit
+                        any_hit = any_hit or hit
+                        prot = prot or _sqrt_le(d2, metric_prot, metric_prot2)
+                    min_d2_agent[i] = min(min_d2_agent[i], near2)
+                    if prot:
+                        prot_steps[i] += 1
+                if any_hit:
+                    collision_steps += 1
+            if N > 1:
+                q = 0
+                for i in range(N):
+                    for j in range(i + 1, N):
+                        dx = p[i, 0] - p[j, 0]
+                        dy = p[i, 1] - p[j, 1]
+                        d2 = dx * dx + dy * dy
+                        min_d2_sep = min(min_d2_sep, d2)
+                        hit = _sqrt_lt(d2, agent_r, agent_r2)
+                        if hit and (k == 0 or not in_agent_hit[q]):
+                            agent_collisions += 1
+                        in_agent_hit[q] = hit
+                        q += 1
+            # effort
+            for i in range(N):
+                ox, oy = u_obs[i, 0], u_obs[i, 1]
+                if ox != 0 or oy != 0:
+                    push = math.sqrt(ox * ox + oy * oy)
+                    if push > 0:
+                        avoid_steps[i] += 1
+                    effort[i] += push * dt
+                path[i] += math.sqrt(applied[i, 0] * applied[i, 0] + applied[i, 1] * applied[i, 1]) * dt
+            # settling
+            emax = err[0]
+            for i in range(1, N):
+                emax = max(emax, err[i])
+            all_up = True
+            for e in range(E):
+                all_up = all_up and up[e]
+            before = settled
+            if not before and emax <= settle_tol and all_up:
+                settle_time = t
+                settled = True
+            # formation error
+            peak = max(peak, emax)
+            sum_max += emax
+            sum_rms += math.sqrt(numpy_sum(err2) / N)
+            if before:
+                peak_after = max(peak_after, emax)
+            # link events
+            for ll in range(L):
+                link_down[ll] = False
+            for e in range(E):
+                if not up[e]:
+                    link_down[link_of_arc[e]] = True
+            if k > 0:
+                changed = False
+                for e in range(E):
+                    if prev_up[e] != up[e]:
+                        changed = True
+                if changed:
+                    any_broke = False
+                    for e in range(E):
+                        if prev_up[e] and not up[e]:
+                            any_broke = True
+                            if before:
+                                out_arc[b, e, E_BREAKS] += 1
+                        if (not prev_up[e]) and up[e] and before:
+                            out_arc[b, e, E_RECOVERIES] += 1
+                    for ll in range(L):
+                        if (not prev_link_down[ll]) and link_down[ll]:
+                            if before:
+                                out_link[b, ll, K_BREAKS] += 1
+                            else:
+                                out_link[b, ll, K_TRANSIENT] += 1
+                    if before and any_broke and np.isnan(first_break):
+                        first_break = t
+            outage = 0
+            for e in range(E):
+                if not up[e]:
+                    outage += 1
+            link_outage = 0
+            for ll in range(L):
+                if link_down[ll]:
+                    link_outage += 1
+            if before:
+                max_outage = max(max_outage, outage)
+                max_link_outage = max(max_link_outage, link_outage)
+            for e in range(E):
+                prev_up[e] = up[e]
+            for ll in range(L):
+                prev_link_down[ll] = link_down[ll]
+            # communication loss
+            lost_now = sent_now = loss_now = 0
+            for e in range(E):
+                if lost[e]:
+                    lost_now += 1
+                if up[e] and not silent[e]:
+                    sent_now += 1
+                if lost[e] or silent[e]:
+                    loss_now += 1
+            n_lost += lost_now
+            n_sent += sent_now
+            max_loss = max(max_loss, loss_now)
+            # recovery
+            if emax <= restore_tol:
+                if np.isnan(within_since):
+                    within_since = t
+            else:
+                within_since = np.nan
+            if all_up:
+                if np.isnan(all_up_since):
+                    all_up_since = t
+            else:
+                all_up_since = np.nan
+            # --- advance
+            if k < steps:
+                for i in range(N):
+                    p[i, 0] = p[i, 0] + dt * applied[i, 0]
+                    p[i, 1] = p[i, 1] + dt * applied[i, 1]
+
+        min_clear = np.inf
+        for i in range(N):
+            min_clear = min(min_clear, math.sqrt(min_d2_agent[i]))
+            out_agent_f[b, i, A_MIN_CLEARANCE] = math.sqrt(min_d2_agent[i])
+            out_agent_f[b, i, A_EFFORT] = effort[i]
+            out_agent_f[b, i, A_PATH] = path[i]
+            out_agent_i[b, i, A_PROTECTION_STEPS] = prot_steps[i]
+            out_agent_i[b, i, A_AVOID_STEPS] = avoid_steps[i]
+        out_f[b, O_MIN_CLEARANCE] = min_clear
+        out_f[b, O_MIN_SEP] = math.sqrt(min_d2_sep)
+        out_f[b, O_SETTLE_TIME] = settle_time
+        out_f[b, O_PEAK] = peak
+        out_f[b, O_PEAK_AFTER] = peak_after
+        out_f[b, O_FINAL_EMAX] = emax
+        out_f[b, O_SUM_MAX] = sum_max
+        out_f[b, O_SUM_RMS] = sum_rms
+        out_f[b, O_FIRST_BREAK] = first_break
+        out_f[b, O_WITHIN_SINCE] = within_since
+        out_f[b, O_ALL_UP_SINCE] = all_up_since
+        out_i[b, O_COLLISIONS] = collisions
+        out_i[b, O_COLLISION_STEPS] = collision_steps
+        out_i[b, O_AGENT_COLLISIONS] = agent_collisions
+        out_i[b, O_MAX_OUTAGE] = max_outage
+        out_i[b, O_MAX_LINK_OUTAGE] = max_link_outage
+        out_i[b, O_LOST] = n_lost
+        out_i[b, O_SENT] = n_sent
+        out_i[b, O_MAX_LOSS] = max_loss
+        out_i[b, O_FINAL_ALL_UP] = 1 if all_up else 0
+        n_down = 0
+        for e in range(E):
+            if not up[e]:
+                n_down += 1
+        out_i[b, O_ARCS_DOWN_END] = n_down
+        for ll in range(L):
+            out_link[b, ll, K_DOWN_END] = 1 if link_down[ll] else 0
