@@ -105,6 +105,13 @@ def _dynamics(agents) -> Dynamics:
     return build(cls, given, "agents", context=f" for dynamics '{agents.dynamics}'")
 
 
+def _dwell_steps(s: Scenario) -> int:
+    """``topology.dwell_time`` in steps, rounded up; a dwell longer than the run (up to 1e308 s
+    is valid) is the run's step count plus one, which restores nothing within the run either."""
+    steps = s.topology.dwell_time / s.simulation.dt
+    return int(np.ceil(steps - 1e-9)) if steps <= s.simulation.steps + 1 else s.simulation.steps + 1
+
+
 def law_context(s: Scenario) -> LawContext:
     """What the law of ``s`` sees besides the perception (the current velocity: per step)."""
     return LawContext(dt=s.simulation.dt, agent_radius=s.agents.collision_radius,
@@ -132,7 +139,7 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
         law=s.avoidance.build().resolve(context), dt=s.simulation.dt, law_context=context,
         dynamics=dynamics,
         sample_every=int(round(s.sensing.sampling_period / s.simulation.dt)),
-        dwell_steps=int(np.ceil(s.topology.dwell_time / s.simulation.dt - 1e-9)),
+        dwell_steps=_dwell_steps(s),
         link_pairs=pairs, link_of_arc=link_of_arc,
         intruders=make_tracks([o.track() for o in s.intruders], batch),
         forged_offset=np.asarray([o.forged_offset for o in s.intruders], float).reshape(-1, 2),
