@@ -8,6 +8,7 @@
 ``reformation sweep STUDY.toml --out DIR [--workers N | --scheduler ADDRESS] [--force]``
 ``reformation summarize DIR [--format png,pdf,svg]``
 ``reformation animate RUN_DIR [--format mp4|gif] [--fps N] [--speed X] [--out FILE]``
+``reformation report DIR [DIR ...] [--out FILE]``
 ``reformation audit [--laws SPECS] [--samples N] [--closed-loop N]``
 
 One module per command (``cli/run.py``, ``cli/swarm.py``, ``cli/compare.py``,
@@ -80,13 +81,14 @@ def _commands():
     """The ``add_*_parser(subparsers)`` of every command, in the order of ``--help``."""
     from reformation.cli.audit import add_audit_parser
     from reformation.cli.compare import add_compare_parser
+    from reformation.cli.report import add_report_parser
     from reformation.cli.run import add_animate_parser, add_run_parser
     from reformation.cli.swarm import add_swarm_parser
     from reformation.cli.sweep import add_summarize_parser, add_sweep_parser
     from reformation.cli.topology import add_scenarios_parser, add_topology_parser
 
     return (add_run_parser, add_scenarios_parser, add_topology_parser, add_swarm_parser, add_compare_parser,
-            add_sweep_parser, add_summarize_parser, add_audit_parser, add_animate_parser)
+            add_sweep_parser, add_summarize_parser, add_audit_parser, add_animate_parser, add_report_parser)
 
 
 def build_parser() -> argparse.ArgumentParser:

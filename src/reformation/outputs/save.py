@@ -37,7 +37,7 @@ __all__ = ["atomic_write_bytes", "save_run", "scenario_toml", "toml_text", "Outp
 OUTPUT_FILES = frozenset({
     "metrics.json", "trajectory.npz", "scenario.toml",
     "snapshots.png", "formation_error.png", "links.png", "clearance.png",
-    "comparison.md", "comparison.csv", "episodes.parquet", "animation.mp4", "animation.gif",
+    "comparison.md", "comparison.csv", "episodes.parquet", "animation.mp4", "animation.gif", "report.html",
 })
 #: One of these marks a folder as reformation's.
 MARKER_FILES = ("metrics.json", "comparison.md")
