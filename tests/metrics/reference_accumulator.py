@@ -46,6 +46,10 @@ from reformation.core.links import links_down
 __all__ = ["MetricsAccumulator"]
 
 
+#: Sums over the steps the run takes: frames k < steps (the final frame's command is never applied).
+_STEP_SUMS = ("collision_steps", "protection_steps", "avoid_steps", "effort", "path_length", "infeasible_steps")
+
+
 class MetricsAccumulator:
     """Online metrics for ``B`` episodes; ``update`` once per step, ``finalize`` at the end."""
 
@@ -118,6 +122,9 @@ class MetricsAccumulator:
         (B,N,2), ``error`` (B,N): the state at time ``t`` and the command applied from it;
         ``lost``/``silent`` (B,E) from communication and ``admitted_extra`` (pairs of episode,
         receiver, sender; senders ``>= N`` are intruders) from the open-trust admission."""
+        # the step sums as they stand before this frame: finalize reports these, so the final
+        # frame (whose command is never applied) does not count (docs/metrics.md, Conventions)
+        self.before_last = {name: getattr(self, name).copy() for name in _STEP_SUMS}
         if lost is not None:
             self.packets_lost += lost.sum(axis=1)
             self.packets_sent += (up & ~silent).sum(axis=1)
@@ -241,6 +248,8 @@ class MetricsAccumulator:
 
     def finalize(self, t_end, link_pairs) -> list[dict]:
         """One metrics dict per episode (plain Python types, JSON-ready)."""
+        for name, value in getattr(self, "before_last", {}).items():
+            setattr(self, name, value)
         out = []
         pairs_txt = [f"{i + 1}-{j + 1}" for i, j in link_pairs]
         B = len(self.min_clearance)

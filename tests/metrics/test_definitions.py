@@ -134,10 +134,11 @@ def test_obstacle_contacts_protection_and_clearance(search):
     #   6   o0 1 + 2^-20             far                  none              none
     #   7   o1 0.125                 far                  a0-o1 (onset 4)   a0
     #   8   o1 0.25  (= r1)          o0 0.3125 (2-D)      a1-o0 (onset 5)   a0, a1
-    # collisions = 5 onsets; contact steps {0, 2, 3, 4, 7, 8}: collision_time = 6 * 0.5 = 3.0 s
-    #   (not the 5 onsets times dt); a contact at k = 0 is an onset.
-    # time_in_protection: a0 at k = 0..5, 7, 8 -> 8 * 0.5 = 4.0 s; a1 at k = 3, 8 -> 1.0 s.
-    #   (with R halved to 0.5, a0 would count k = 0..4, 7, 8: 3.5 s, a1 k = 3, 8: 1.0 s.)
+    # collisions = 5 onsets (the onset at the final frame k = 8 counts: an instant); contact at
+    #   the frames {0, 2, 3, 4, 7, 8}, of which the steps taken are k < 8: collision_time =
+    #   5 * 0.5 = 2.5 s (not the 5 onsets times dt); a contact at k = 0 is an onset.
+    # time_in_protection: a0 at k = 0..5, 7 -> 7 * 0.5 = 3.5 s; a1 at k = 3 -> 0.5 s (k = 8 is
+    #   the final frame). (With R halved to 0.5, a0 would count k = 0..4, 7: 3.0 s.)
     # min_clearance 0.125 (a0, k = 7); per agent [0.125, 0.25].
     # Episode 1: a0 at (0.75, 1.0) (d = 1.25 > R) at k = 0, then at (3, 4) (d = 5); a1 at (0, 10):
     #   no contact, nothing within R; min_clearance 1.25 at the first step; per agent [1.25, 10.0].
@@ -155,30 +156,33 @@ def test_obstacle_contacts_protection_and_clearance(search):
     table, d, m = collect(ctx, K, positions=p, obstacles=obstacles)
     check_search(m, search)
     assert [e["collisions"] for e in d] == [5, 0]
-    assert [e["collision_time"] for e in d] == [3.0, 0.0]
-    assert [e["time_in_protection"] for e in d] == [[4.0, 1.0], [0.0, 0.0]]
+    assert [e["collision_time"] for e in d] == [2.5, 0.0]
+    assert [e["time_in_protection"] for e in d] == [[3.5, 0.5], [0.0, 0.0]]
     assert [e["min_clearance"] for e in d] == [0.125, 1.25]
     assert [e["min_clearance_per_agent"] for e in d] == [[0.125, 0.25], [1.25, 10.0]]
     assert table.rows["collision_time"].dtype == np.float64
 
 
 @pytest.mark.parametrize("search", SEARCHES)
-def test_protection_counts_the_last_step_and_an_obstacle_exactly_on_the_radius(search):
-    # Protection radius 0.75 this time; one obstacle at the origin, radius 0.125; K = 4.
-    # a0 at distance 2, 2, 2, 0.75 (exactly R, at the last step): 1 step -> 0.5 s.
-    # a1 at distance 0.375 < R/2 all along: 4 steps -> 2.0 s (= K dt, one dt more than the
-    #   duration 1.5 s: see test_time_in_protection_is_at_most_the_duration).
+def test_protection_counts_an_obstacle_exactly_on_the_radius_and_not_the_final_frame(search):
+    # Protection radius 0.75 this time; one obstacle at the origin, radius 0.125; K = 4 frames,
+    # 3 steps (duration 1.5 s).
+    # a0 at distance 2, 2, 0.75 (exactly R, at k = 2), then 0.5 at the final frame k = 3, which
+    #   ends the run and is not a step taken: 1 step -> 0.5 s (the final frame still counts
+    #   for the clearance: an instant, 0.5).
+    # a1 at distance 0.375 < R/2 all along: the 3 steps taken -> 1.5 s, the whole duration.
     # Two obstacles within R at once count once: a second obstacle at the same place as the first.
     p = np.zeros((4, 1, 2, 2))
     p[:, 0, 0] = (2.0, 0.0)
-    p[3, 0, 0] = (0.0, 0.75)
+    p[2, 0, 0] = (0.0, 0.75)
+    p[3, 0, 0] = (0.0, -0.5)
     p[:, 0, 1] = (-0.375, 0.0)
     ctx = context(1, 2, obstacle_radius=(0.125, 0.125), protection_radius=0.75, search=search)
     _, d, m = collect(ctx, 4, positions=p, obstacles=np.zeros((4, 1, 2, 2)))
     check_search(m, search)
-    assert d[0]["time_in_protection"] == [0.5, 2.0]
+    assert d[0]["time_in_protection"] == [0.5, 1.5]
     assert d[0]["collisions"] == 0 and d[0]["collision_time"] == 0.0
-    assert d[0]["min_clearance"] == 0.375 and d[0]["min_clearance_per_agent"] == [0.75, 0.375]
+    assert d[0]["min_clearance"] == 0.375 and d[0]["min_clearance_per_agent"] == [0.5, 0.375]
 
 
 @pytest.mark.parametrize("search", SEARCHES)
@@ -226,22 +230,26 @@ def test_proximity_when_nothing_is_there(search):
 
 
 def test_avoidance_effort_and_path_length():
-    # dt = 0.5, K = 4, two agents.
-    # u_obs of a0: (3, 4) at k = 0 (|u| = 5), 0 at k = 1, 2, (0, 2^-30) at k = 3 (tiny but > 0).
-    #   avoidance_active_steps = 2 (k = 0 and 3); intervention_effort = (5 + 2^-30) * 0.5.
-    # velocity: a0 (0.75, 1) (|v| = 1.25) at k = 0 and k = 3 (first and last step), 0 between;
-    #   a1 (-3, -4) (|v| = 5) at every step.
-    #   path_length a0 = 2 * 1.25 * 0.5 = 1.25 m, a1 = 4 * 5 * 0.5 = 10.0 m.
+    # dt = 0.5, K = 4 frames, 3 steps taken (k = 0, 1, 2; the final frame k = 3 ends the run and
+    # its command is never applied), two agents.
+    # u_obs of a0: (3, 4) at k = 0 (|u| = 5), 0 at k = 1, (0, 2^-30) at k = 2 (tiny but > 0, the
+    #   last step taken), (6, 8) at the final frame (not counted).
+    #   avoidance_active_steps = 2 (k = 0 and 2); intervention_effort = (5 + 2^-30) * 0.5.
+    # velocity: a0 (0.75, 1) (|v| = 1.25) at k = 0 and k = 2 (first and last step), 0 at k = 1,
+    #   (30, 40) at the final frame (not counted); a1 (-3, -4) (|v| = 5) at every frame.
+    #   path_length a0 = 2 * 1.25 * 0.5 = 1.25 m, a1 = 3 * 5 * 0.5 = 7.5 m.
     u = np.zeros((4, 1, 2, 2))
     u[0, 0, 0] = (3.0, 4.0)
-    u[3, 0, 0] = (0.0, 2.0 ** -30)
+    u[2, 0, 0] = (0.0, 2.0 ** -30)
+    u[3, 0, 0] = (6.0, 8.0)
     v = np.zeros((4, 1, 2, 2))
-    v[[0, 3], 0, 0] = (0.75, 1.0)
+    v[[0, 2], 0, 0] = (0.75, 1.0)
+    v[3, 0, 0] = (30.0, 40.0)
     v[:, 0, 1] = (-3.0, -4.0)
     _, d, _ = collect(context(1, 2), 4, u_obs=u, velocity=v)
     assert d[0]["avoidance_active_steps"] == [2, 0]
     assert d[0]["intervention_effort"] == [(5 + 2.0 ** -30) * 0.5, 0.0]
-    assert d[0]["path_length"] == [1.25, 10.0]
+    assert d[0]["path_length"] == [1.25, 7.5]
 
 
 # --- settling and the formation error ----------------------------------------------------------
@@ -469,9 +477,10 @@ def test_packet_loss_counts():
 
 
 def test_infeasible_steps():
-    # Per agent, steps whose infeasible flag is set; a frame with infeasible None counts nothing.
-    #   k0 [T, F] (first step), k1 None, k2 [F, F], k3 [T, T] (last step): [2, 1].
-    flags = [np.array([[True, False]]), None, np.array([[False, False]]), np.array([[True, True]])]
+    # Per agent, steps whose infeasible flag is set; a frame with infeasible None counts nothing;
+    # the final frame is not a step taken.
+    #   k0 [T, F] (first step), k1 None, k2 [T, T] (last step), k3 [T, T] (final frame): [2, 1].
+    flags = [np.array([[True, False]]), None, np.array([[True, True]]), np.array([[True, True]])]
     _, d, _ = collect(context(1, 2), 4, infeasible=flags)
     assert d[0]["infeasible_steps"] == [2, 1]
 
@@ -609,28 +618,24 @@ def test_real_run_bernoulli_packet_loss_within_its_binomial_band():
     assert m["max_simultaneous_loss"] == 2 and m["link_break_events"] == 0
 
 
-# --- doubtful definitions (reported, not fixed) ---------------------------------------------------
+# --- over the steps taken: a whole-run time is the duration, a path the distance travelled ---------
 
 
-@pytest.mark.xfail(strict=True, reason="the K = steps + 1 frames are each weighted dt, so a time metric over "
-                                       "the whole run is duration + dt (docs/metrics.md, Conventions)")
 def test_time_in_protection_is_at_most_the_duration():
     # A static obstacle 0.125 m from agent 1 (collision radius 0.25, R = 1) for a 1.0 s run at dt 0.25:
-    # 4 steps, 5 frames; in protection and in contact all along. A time over the run should be 1.0 s;
-    # the metrics give 5 * 0.25 = 1.25 s.
+    # 4 steps, 5 frames; in protection and in contact all along: 4 steps * 0.25 = 1.0 s, the
+    # duration (counting the final frame too gave 1.25 s, before the definition was fixed).
     raw = {**REAL, "simulation": {"dt": 0.25, "duration": 1.0},
            "agents": {"positions": [[0.0, 0.0], [-1.0, 0.0]], "offsets": [[0.0, 0.0], [-1.0, 0.0]], "leader": 1},
            "formation": {"adjacency": [[0, 0], [1, 0]]},
            "obstacles": [{"position": [0.125, 0.0], "collision_radius": 0.25}]}
     m, _, _ = run_real(raw)
-    assert m["time_in_protection"][0] <= m["duration"] and m["collision_time"] <= m["duration"]
+    assert m["time_in_protection"][0] == m["duration"] == 1.0 and m["collision_time"] == 1.0
 
 
-@pytest.mark.xfail(strict=True, reason="path_length adds |v| dt of the final frame, whose command is never "
-                                       "applied: one step beyond the recorded run")
 def test_path_length_is_the_distance_travelled():
     # The leader at a constant 0.5 m/s for a 1.0 s run (dt 0.25): it goes from x = 0 to x = 0.5,
-    # 0.5 m; path_length sums 5 frames * 0.5 * 0.25 = 0.625 m.
+    # 0.5 m = 4 steps * 0.5 * 0.25 (adding the final frame's command gave 0.625 m, before the fix).
     raw = {**REAL, "simulation": {"dt": 0.25, "duration": 1.0},
            "agents": {"positions": [[0.0, 0.0], [-1.0, 0.0]], "offsets": [[0.0, 0.0], [-1.0, 0.0]], "leader": 1},
            "formation": {"adjacency": [[0, 0], [1, 0]]},

@@ -220,8 +220,9 @@ def test_packet_loss():
 
 
 def test_effort_path_length_and_infeasible_steps():
-    # |u_obs| = 5 for agent 1 at k = 1 only, |v| = 1.25 for agent 2 at every step (3 steps):
-    # avoidance_active_steps [1, 0], intervention_effort [2.5, 0], path_length [0, 3 * 0.625].
+    # |u_obs| = 5 for agent 1 at k = 1 only, |v| = 1.25 for agent 2 at every frame (3 frames, 2
+    # steps; the final frame k = 2 is never applied): avoidance_active_steps [1, 0],
+    # intervention_effort [2.5, 0], path_length [0, 2 * 0.625], infeasible at k = 1 only: [1, 0].
     ctx = context(1, 2)
     m = Metrics(ctx, DEFAULT_METRICS)
     p = far_agents(1, 1, 2)[0]
@@ -235,5 +236,5 @@ def test_effort_path_length_and_infeasible_steps():
                              infeasible=np.array([[k > 0, False]])))
     d = m.finalize().to_dicts()[0]
     assert d["avoidance_active_steps"] == [1, 0] and d["intervention_effort"] == [2.5, 0.0]
-    assert d["path_length"] == [0.0, 1.875] and d["infeasible_steps"] == [2, 0]
+    assert d["path_length"] == [0.0, 1.25] and d["infeasible_steps"] == [1, 0]
     assert d["steps"] == 2 and d["dt"] == 0.5 and d["duration"] == 1.0

@@ -1,5 +1,6 @@
 """``infeasible_steps``: per agent, steps where the law reported no safe command (the barrier
-QP or the ORCA LP infeasible); never silently dropped."""
+QP or the ORCA LP infeasible); never silently dropped. Over the steps the run takes (frames
+``k < steps``; the final frame's command is never applied)."""
 
 from __future__ import annotations
 
@@ -15,10 +16,12 @@ class InfeasibleSteps(Metric):
 
     def init(self, context):
         self.steps = np.zeros((context.batch, context.n_agents), int)
+        self.pending = None
 
     def update(self, frame):
-        if frame.infeasible is not None:
-            self.steps += frame.infeasible
+        if self.pending is not None:
+            self.steps += self.pending
+        self.pending = frame.infeasible
 
     def finalize(self):
         return {}, {"infeasible_steps": self.steps}

@@ -8,9 +8,11 @@ the agent-agent pair distances serve both the separation and the contacts.
   obstacle); ``min_clearance_per_agent`` per agent; ``min_agent_separation``: smallest
   agent-agent distance (``None``: one agent).
 * ``collisions``: (agent, obstacle) contacts ``d < collision radius``, counted at onset;
-  ``collision_time``: time with at least one such contact; ``agent_collisions`` likewise for
+  ``collision_time``: time with at least one such contact (``dt`` per frame ``k < steps``: the
+  interval ``[t_k, t_k+1)`` the run simulates from it; the final frame ends the run); ``agent_collisions`` likewise for
   pairs of agents closer than ``agents.collision_radius``.
-* ``time_in_protection``: per agent, time with an obstacle at ``d <= protection radius``.
+* ``time_in_protection``: per agent, time with an obstacle at ``d <= protection radius`` (frames
+  ``k < steps``, as ``collision_time``).
 
 Each has a dense path and a pair path (KD-tree neighbour lists of
 :mod:`reformation.core.spatial`), chosen by ``context.search``; both give the same numbers.
@@ -47,6 +49,8 @@ class Proximity(Metric):
         self.collision_steps = np.zeros(B, int)
         self.agent_collisions = np.zeros(B, int)
         self.protection_steps = np.zeros((B, N), int)
+        self.pending = None                  # this frame's (in contact (B,), in protection (B, N)): counted
+                                             # when the next frame comes, so the last frame is not
         self.in_collision = self.in_agent_collision = None          # dense: (B,N,M), (B,P) bool
         self.collision_keys = np.zeros(0, np.int64)                  # tree: (episode, agent, obstacle)
         self.agent_collision_keys = np.zeros(0, np.int64)            # tree: (episode, i, j), i < j
@@ -58,6 +62,10 @@ class Proximity(Metric):
     def update(self, frame):
         positions, obstacles = frame.positions, frame.obstacles
         N = positions.shape[1]
+        if self.pending is not None:         # the previous frame's interval [t_k-1, t_k) was simulated
+            self.collision_steps += self.pending[0]
+            self.protection_steps += self.pending[1]
+            self.pending = None
         if obstacles.shape[1] and self.tree_obstacles:
             self._obstacles_tree(positions, obstacles)
         elif obstacles.shape[1]:
@@ -68,9 +76,8 @@ class Proximity(Metric):
             hit = d < self.hit_radius
             onset = hit if self.in_collision is None else hit & ~self.in_collision
             self.collisions += onset.sum(axis=(1, 2))
-            self.collision_steps += hit.any(axis=(1, 2))
             self.in_collision = hit
-            self.protection_steps += (d <= self.protection_radius).any(axis=2)
+            self.pending = (hit.any(axis=(1, 2)), (d <= self.protection_radius).any(axis=2))
         if N > 1 and self.tree_agents:
             self._agents_tree(positions)
         elif N > 1:
@@ -92,11 +99,11 @@ class Proximity(Metric):
         near, close = self.nearest_list.update(positions, obstacles, self.max_radius)
         self.min_clearance_agent = np.minimum(self.min_clearance_agent, near)
         self.min_clearance = np.minimum(self.min_clearance, near.min(axis=1))
-        self.protection_steps += near <= self.protection_radius
+        protected = near <= self.protection_radius
         hit = close.distance < self.obstacle_radius[close.j]
         keys = close.key(N, M)[hit]                                                # sorted
         _count_onsets(keys, self.collision_keys, self.collisions, N * M)
-        self.collision_steps += np.bincount(close.episode[hit], minlength=B) > 0
+        self.pending = (np.bincount(close.episode[hit], minlength=B) > 0, protected)
         self.collision_keys = keys
 
     def _agents_tree(self, positions):

@@ -584,9 +584,9 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                         any_hit = any_hit or hit
                         prot = prot or _sqrt_le(d2, metric_prot, metric_prot2)
                     min_d2_agent[i] = min(min_d2_agent[i], near2)
-                    if prot:
+                    if prot and k < steps:          # times over the steps taken: not the final frame
                         prot_steps[i] += 1
-                if any_hit:
+                if any_hit and k < steps:
                     collision_steps += 1
             if N > 1:
                 q = 0
@@ -601,8 +601,8 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                             agent_collisions += 1
                         in_agent_hit[q] = hit
                         q += 1
-            # effort
-            for i in range(N):
+            # effort, over the steps taken (the final frame's command is never applied)
+            for i in range(N if k < steps else 0):
                 ox, oy = u_obs[i, 0], u_obs[i, 1]
                 if ox != 0 or oy != 0:
                     push = math.sqrt(ox * ox + oy * oy)
