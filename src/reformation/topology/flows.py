@@ -37,7 +37,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["SparseDigraph", "RootedConnectivity", "rooted_connectivity", "verify_certificate", "any_root_value"]
+__all__ = ["SparseDigraph", "RootedConnectivity", "rooted_connectivity", "verify_certificate", "any_root_value",
+           "any_root_exact"]
 
 _INF = 1 << 40
 
@@ -124,14 +125,16 @@ class _Residual:
             self.flow[e] = 0
         self.touched = []
 
-    def augment(self, sink: int, is_source) -> tuple[bool, list[int]]:
-        """One augmenting path from a source to ``sink`` (searched backwards, breadth first).
+    def augment(self, sink, is_source) -> tuple[bool, list[int]]:
+        """One augmenting path from a source to ``sink`` (searched backwards, breadth first);
+        ``sink`` may be a list of nodes, all on the sink side (a super-sink behind them).
         Returns ``(found, visited)``: ``visited`` is the sink side when none is found."""
         flow, cap, tail, head = self.flow, self.cap, self.tail, self.head
         in_ptr, in_arc, out_ptr, out_arc = self.in_ptr, self.in_arc, self.out_ptr, self.out_arc
-        via = {sink: None}
+        sinks = sink if isinstance(sink, list) else [sink]
+        via = dict.fromkeys(sinks)
         self.last_visits = 0
-        queue = deque([sink])
+        queue = deque(sinks)
         while queue:
             self.last_visits += 1
             x = queue.popleft()
@@ -309,6 +312,72 @@ def any_root_value(g: SparseDigraph, r: int, k_r: int, *, budget: int | None = N
         res.reset()
         src[n + y] = 1
     return best if best <= 2 * k_r else None
+
+
+def any_root_exact(g: SparseDigraph, first: int | None = None, *, budget: int | None = None
+                   ) -> tuple[int | None, int, int]:
+    """``(c, low, high)``: the any-root value ``c = min {d_in(X) + d_in(Y)}`` over disjoint
+    non-empty ``X, Y`` exactly, or ``None`` with bounds ``low <= c <= high`` when ``budget``
+    (agents visited by the searches, default ``max(50 (n + m), 2,000,000)``: seconds, not
+    minutes, in this pure-Python search) runs out first.
+
+    The roots ``r_1, r_2, ...`` (``first``, then the agents by increasing in-degree) are taken
+    in turn. Round ``i`` finds the cheapest pair with ``r_i`` in ``X`` (or ``Y``: the problem is
+    symmetric) and ``r_1 .. r_{i-1}`` in neither set: in the two-copy network of
+    :func:`any_root_value`, an earlier root's copy 2 joins the sources (it is outside ``Y``)
+    and its copy 1 the sink side (it is outside ``X``). A pair that holds a processed root is
+    priced in the round of the first one it holds; a pair that holds none has ``d_in(X) >= k_r``
+    and ``d_in(Y) >= k_r`` for every processed ``r`` (``k_r`` its rooted connectivity: every
+    path from ``r`` into ``X`` enters ``X``), so the search stops, exact, once the best pair
+    costs at most ``2 max k_r``, or when every agent has been a root."""
+    n = g.n
+    indeg = g.in_degree()
+    high = int(np.sort(indeg)[:2].sum()) if n >= 2 else 0          # X = {u}, Y = {v}: the two smallest
+    if n < 2:
+        return 0, 0, 0
+    tail = np.concatenate([g.head, n + g.tail, np.arange(n)])
+    head = np.concatenate([g.tail, n + g.head, n + np.arange(n)])
+    net = SparseDigraph.from_arcs(2 * n, tail, head)
+    res = _Residual(net.lists(), [1] * (2 * g.m) + [_INF] * n)
+    budget = max(50 * (n + g.m), 2_000_000) if budget is None else budget
+    roots = np.argsort(indeg, kind="stable").tolist()
+    if first is not None:
+        roots.remove(first)
+        roots.insert(0, first)
+    best, low = high, 0
+    processed: list[int] = []
+    done = bytearray(n)
+    for r in roots:
+        if best <= low:                                   # no pair avoiding the processed roots is cheaper
+            return best, best, best
+        src = bytearray(2 * n)
+        src[r] = src[n + r] = 1
+        for p in processed:
+            src[n + p] = 1
+        is_source = src.__getitem__
+        order = g.bfs_order(r)
+        if len(order) < n:
+            order = np.concatenate([order, np.setdiff1d(np.arange(n), order)])
+        sinks_extra = list(processed)                                # their copy 1 is outside X
+        for y in order.tolist():
+            if y == r or done[y]:
+                continue
+            found = 0
+            while found < best:
+                ok, _ = res.augment([n + y] + sinks_extra, is_source)
+                budget -= res.last_visits
+                if budget < 0:                                # pairs with a processed root cost >= best,
+                    return None, min(low, best), best         # pairs avoiding them >= low
+                if not ok:
+                    break
+                found += 1
+            best = min(best, found)
+            res.reset()
+            src[n + y] = 1
+        processed.append(r)
+        done[r] = 1
+        low = max(low, 2 * rooted_connectivity(g, r, certificate=False).k)
+    return best, best, best
 
 
 def sparse_step_bound(g: SparseDigraph, root: int) -> tuple[float, str]:

@@ -81,14 +81,15 @@ def sparse_report(n: int, entries, root: int) -> dict:
     checked certificate (``certificate`` is empty; ``certificate_kind`` says
     ``"merged-source walks"`` and ``certificate_checked`` that the code verified it); the
     any-root resilience exactly when the root has no in-neighbours (it then equals the
-    fixed-root one) or when :func:`~reformation.topology.flows.any_root_value` decides it,
-    else ``None`` with ``any_root_bounds`` ``[low, high]``; the spectral step bound by a
+    fixed-root one), else by :func:`~reformation.topology.flows.any_root_exact` (the root
+    first, then every root in turn, stopping as soon as the bound decides); ``None`` with ``any_root_bounds`` ``[low, high]`` only when that
+    search runs out of its work budget; the spectral step bound by a
     sparse solve for a symmetric graph, ``None`` for a directed one (Gershgorin's is given).
     """
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import breadth_first_order
 
-    from reformation.topology.flows import (SparseDigraph, any_root_value, rooted_connectivity, sparse_step_bound,
+    from reformation.topology.flows import (SparseDigraph, any_root_exact, rooted_connectivity, sparse_step_bound,
                                             verify_certificate)
 
     if isinstance(root, bool) or not isinstance(root, (int, np.integer)) or not 1 <= root <= n:
@@ -124,12 +125,15 @@ def sparse_report(n: int, entries, root: int) -> dict:
     else:
         warnings.append(f"root {root} has in-neighbours: eq. (2) moves it too; fixed-root and any-root resilience "
                         "may differ")
-        c = any_root_value(g, r0, k) if reach else None
+        c = low = high = None
+        if reach:                                        # the root first, then every root in turn
+            c, low, high = any_root_exact(g, r0)
         if c is not None:
             any_root, bounds = c - 1, None
         else:
             indeg = np.sort(g.in_degree())
-            any_root, bounds = None, [k - 1, int(indeg[0] + indeg[1]) - 1]
+            high = int(indeg[0] + indeg[1]) if high is None else high
+            any_root, bounds = None, [max(k, low or 0) - 1, high - 1]
     if not reach:
         warnings.append(f"root {root} does not reach agents {off[:10]}{' ...' if len(off) > 10 else ''}")
     bound, kind = sparse_step_bound(g, r0)
