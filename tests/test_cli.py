@@ -82,7 +82,8 @@ def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
 def test_scenarios_lists_builtins():
     code, out, _ = run_cli("scenarios")
     assert code == 0
-    assert [line.split()[0] for line in out.splitlines()] == ["paper-broken", "paper-circular", "paper-linear"]
+    assert [line.split()[0] for line in out.splitlines()] == ["encounter", "paper-broken", "paper-circular",
+                                                              "paper-linear"]
 
 
 def test_topology_json_on_scenario():

@@ -15,7 +15,7 @@ from reformation.config.scenario import (
 from reformation.config.validation import InputError
 from reformation.sim import build_model
 
-BUILTINS = ["paper-broken", "paper-circular", "paper-linear"]
+BUILTINS = ["encounter", "paper-broken", "paper-circular", "paper-linear"]
 
 
 def raw_of(name):
@@ -26,11 +26,14 @@ def test_builtin_names():
     assert builtin_names() == BUILTINS
 
 
-@pytest.mark.parametrize("name", BUILTINS)
+PAPER = [name for name in BUILTINS if name.startswith("paper-")]
+
+
+@pytest.mark.parametrize("name", PAPER)
 def test_load_builtin(name):
     s = load_scenario(name)
     assert isinstance(s, Scenario) and s.name == name
-    # Values quoted from the paper (and the scenario files): 5 agents, leader 5, eta = 0.5,
+    # The paper's scenarios. Values quoted from the paper (and the scenario files): 5 agents, leader 5, eta = 0.5,
     # R = 1, r = 0.8, q = 0.5, eps = 1, dt = 0.05, R_c = 3.
     assert s.agents.count == 5 and s.agents.leader == 5 and s.agents.leader_index == 4
     assert s.formation.gain == 1.0 and s.simulation.dt == 0.05

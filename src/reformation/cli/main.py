@@ -84,11 +84,11 @@ def _commands():
     from reformation.cli.report import add_report_parser
     from reformation.cli.run import add_animate_parser, add_run_parser
     from reformation.cli.swarm import add_swarm_parser
-    from reformation.cli.sweep import add_summarize_parser, add_sweep_parser
+    from reformation.cli.sweep import add_studies_parser, add_summarize_parser, add_sweep_parser
     from reformation.cli.topology import add_scenarios_parser, add_topology_parser
 
     return (add_run_parser, add_scenarios_parser, add_topology_parser, add_swarm_parser, add_compare_parser,
-            add_sweep_parser, add_summarize_parser, add_audit_parser, add_animate_parser, add_report_parser)
+            add_sweep_parser, add_studies_parser, add_summarize_parser, add_audit_parser, add_animate_parser, add_report_parser)
 
 
 def build_parser() -> argparse.ArgumentParser:

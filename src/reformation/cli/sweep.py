@@ -7,7 +7,7 @@ import sys
 from reformation.cli.common import integer, plural
 from reformation.config.validation import InputError
 
-__all__ = ["add_sweep_parser", "add_summarize_parser"]
+__all__ = ["add_sweep_parser", "add_summarize_parser", "add_studies_parser"]
 
 
 def _formats(text: str) -> tuple[str, ...]:
@@ -57,7 +57,8 @@ def add_sweep_parser(subparsers):
     """Register ``reformation sweep``; returns its parser."""
     s = subparsers.add_parser("sweep", help="run a study (grid or random design x laws x episodes) on Dask into a "
                                             "Parquet dataset; resumable")
-    s.add_argument("study", metavar="STUDY", help="study file (.toml; docs/studies.md)")
+    s.add_argument("study", metavar="STUDY", help="study file (.toml; docs/studies.md) or a built-in study's name "
+                                                  "(reformation studies lists them)")
     s.add_argument("--out", required=True, metavar="DIR",
                    help="the study's folder: study.toml, scenario.toml and results.parquet/ (new, empty, or one "
                         "this study wrote: then only the cells not yet there run)")
@@ -68,6 +69,27 @@ def add_sweep_parser(subparsers):
     s.add_argument("--force", action="store_true", help="start over when DIR holds a different study")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_sweep)
+    return s
+
+
+def _cmd_studies(args) -> int:
+    from reformation.studies.study import builtin_studies, load_study
+
+    names = builtin_studies()
+    width = max(map(len, names), default=0)
+    for name, description in names.items():
+        if args.verbose:
+            study = load_study(name)
+            description += f" ({plural(len(study), 'cell')} x {plural(study.episodes, 'episode')})"
+        print(f"{name:<{width}}  {description}")
+    return 0
+
+
+def add_studies_parser(subparsers):
+    """Register ``reformation studies``; returns its parser."""
+    s = subparsers.add_parser("studies", help="list the built-in studies (reformation sweep NAME --out DIR runs one)")
+    s.add_argument("-v", "--verbose", action="store_true", help="with each study's cells and episodes")
+    s.set_defaults(func=_cmd_studies)
     return s
 
 

@@ -20,11 +20,11 @@ from reformation.core.communication import CommState, init_comm
 from reformation.core.formation import ConsensusOperator, consensus_operator
 from reformation.core.links import LinkState, init_links, link_pairs
 from reformation.core.spatial import use_tree
-from reformation.core.tracks import Tracks, make_tracks
+from reformation.core.tracks import Tracks, evaluate, make_tracks
 from reformation.dynamics.base import Dynamics, DynamicsState, check_step, dynamics_class
 from reformation.topology.checks import check_formation
 
-__all__ = ["Model", "SimState", "build_model", "initial_state", "law_context"]
+__all__ = ["Model", "SimState", "build_model", "initial_state", "law_context", "leader_reference"]
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,13 @@ def _leader_track(s: Scenario, batch: int) -> Tracks:
     else:
         spec = {"kind": "polyline", "waypoints": [start, *ld.waypoints], "speed": ld.speed, "start_time": ld.start_time}
     return make_tracks([spec], batch)
+
+
+def leader_reference(s: Scenario, t: float) -> tuple[np.ndarray, np.ndarray]:
+    """The leader's reference position and velocity ``(2,)`` at time ``t`` (eq. 10's
+    ``p_ref``, ``v_ref``): where the formation is asked to be."""
+    pos, vel = evaluate(_leader_track(s, 1), float(t))
+    return pos[0, 0], vel[0, 0]
 
 
 def _dynamics(agents) -> Dynamics:

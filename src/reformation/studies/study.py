@@ -36,6 +36,7 @@ refused when the study is read, as every cell is built and validated before anyt
 from __future__ import annotations
 
 import hashlib
+from importlib import resources
 import itertools
 import json
 import math
@@ -57,7 +58,7 @@ SAMPLE_METHODS = ("lhs", "random")
 #: Per-agent metrics reported per episode as their sum over the agents (column named as the metric).
 AGENT_SUMS = ("path_length", "intervention_effort")
 
-_STUDY_KEYS = ("scenario", "laws", "episodes", "seed", "randomization", "grid", "sample")
+_STUDY_KEYS = ("scenario", "description", "laws", "episodes", "seed", "randomization", "grid", "encounter", "sample")
 _SAMPLE_OPTIONS = ("n", "method")
 #: Keys a design may not set: what the study itself sets.
 _RESERVED = {
@@ -98,6 +99,8 @@ class Study:
     keys: tuple[str, ...]
     cells: tuple[Cell, ...]
     cell_scenarios: tuple[Scenario, ...] = field(repr=False)
+    encounter: dict | None = None      # [study.encounter]: options and axes (reformation.studies.encounter)
+    description: str = ""
     fingerprint: str = ""
     column_types: dict = field(default_factory=dict, repr=False)   # the Arrow type of each design key
 
@@ -211,6 +214,7 @@ def parse_study(raw: dict, *, base: str | Path | None = None, source: str = "stu
     :class:`~reformation.config.validation.InputError` with one line naming it.
     """
     from reformation.studies.compare import check_laws, law_scenario
+    from reformation.studies.encounter import RELATIVE_SPEED, encounter_overrides, parse_encounter
     from reformation.studies.episodes import Randomization
 
     if not isinstance(raw, dict):
@@ -249,24 +253,45 @@ def parse_study(raw: dict, *, base: str | Path | None = None, source: str = "stu
         both = set(grid) & set(k for k in sample if k not in _SAMPLE_OPTIONS)
         if both:
             raise InputError(f"study.grid and study.sample must set different keys; both set {sorted(both)[0]!r}")
-    keys = tuple(grid) + tuple(points[0])
+    description = table.get("description", "")
+    if not isinstance(description, str):
+        raise _fail("study.description", "a string", description)
+    options, axes = (None, {})
+    if "encounter" in table:
+        options, axes = parse_encounter(table["encounter"], scenario)
+        both = set(grid) & {"obstacles[%d].%s" % (options["obstacle"] - 1, f)
+                            for f in ("position", "velocity", "motion", "start_time")}
+        if both:
+            raise InputError(f"study.grid must not set {sorted(both)[0]!r}: study.encounter places that obstacle")
+    keys = tuple(grid) + tuple(axes) + ((RELATIVE_SPEED,) if axes else ()) + tuple(points[0])
     cells, scenarios = [], []
-    combos = list(itertools.product(*grid.values())) if grid else [()]
+    combos = list(itertools.product(*grid.values(), *axes.values())) if grid or axes else [()]
     law_bases = {law: law_scenario(scenario, law) for law in laws}
     for combo in combos:
         for point in points:
-            values = {**dict(zip(grid, combo)), **point}
+            values = {**dict(zip((*grid, *axes), combo)), **point}
+            overrides = {k: v for k, v in values.items() if k not in axes}
+            if axes:
+                try:
+                    placed = with_overrides(scenario, overrides) if overrides else scenario
+                    extra, rel = encounter_overrides(placed, options, values)
+                except InputError as exc:
+                    raise InputError(f"study cell {len(cells)} ({_describe(values)}): {exc}") from None
+                values = {**{k: values[k] for k in (*grid, *axes)}, RELATIVE_SPEED: rel, **point}
+                overrides.update(extra)
             for law in laws:
                 k = len(cells)
                 try:
-                    s = with_overrides(law_bases[law], values) if values else law_bases[law]
+                    s = with_overrides(law_bases[law], overrides) if overrides else law_bases[law]
                 except InputError as exc:
                     raise InputError(f"study cell {k} (law {law!r}, {_describe(values)}): {exc}") from None
                 cells.append(Cell(k, law, values))
                 scenarios.append(s)
+    encounter = None if options is None else {**options, **{k.split(".", 1)[1]: list(v) for k, v in axes.items()}}
     study = Study(scenario=scenario, source=str(table["scenario"]), laws=laws, episodes=episodes, seed=seed,
                   randomization=randomization, grid={k: list(v) for k, v in grid.items()}, sample=sample, keys=keys,
-                  cells=tuple(cells), cell_scenarios=tuple(scenarios))
+                  cells=tuple(cells), cell_scenarios=tuple(scenarios), encounter=encounter,
+                  description=description)
     object.__setattr__(study, "column_types", _column_types(study))   # mixed value types refused here
     object.__setattr__(study, "fingerprint", _fingerprint(study))
     return study
@@ -276,8 +301,27 @@ def _describe(values: dict) -> str:
     return ", ".join(f"{k}={v!r}" for k, v in values.items()) or "no design values"
 
 
+def builtin_studies() -> dict[str, str]:
+    """The studies shipped with the package (``reformation studies``): ``{name: description}``."""
+    folder = resources.files("reformation.studies") / "builtin"
+    out = {}
+    for entry in sorted(folder.iterdir(), key=lambda e: e.name):
+        if entry.name.endswith(".toml"):
+            raw = tomllib.loads(entry.read_text(encoding="utf-8"))
+            out[entry.name[:-5]] = raw.get("study", {}).get("description", "")
+    return out
+
+
 def load_study(path: str | Path) -> Study:
-    """Read and resolve a study file (a relative ``scenario`` path is relative to it)."""
+    """Read and resolve a study file (a relative ``scenario`` path is relative to it), or a
+    built-in study by name (:func:`builtin_studies`: ``atlas-encounter``, ...)."""
+    if isinstance(path, str) and not path.endswith(".toml") and not Path(path).exists():
+        names = builtin_studies()
+        if path in names:
+            text = (resources.files("reformation.studies") / "builtin" / f"{path}.toml").read_text(encoding="utf-8")
+            return parse_study(tomllib.loads(text), source=path)
+        raise InputError(f"STUDY must be a study file (.toml) or a built-in study ({', '.join(names)}); "
+                         f"got {path!r}{suggest(path, tuple(names))}")
     path = Path(path)
     if path.is_dir():
         raise InputError(f"STUDY must be a study file (.toml); got {str(path)!r}, a directory")
@@ -307,6 +351,8 @@ def _fingerprint(study: Study) -> str:
            "episodes": study.episodes, "seed": study.seed,
            "randomization": dataclasses.asdict(study.randomization),
            "cells": [[c.law, _plain(c.values)] for c in study.cells]}
+    if study.encounter is not None:
+        doc["encounter"] = study.encounter
     text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=True)
     return "sha256:" + hashlib.sha256(text.encode()).hexdigest()
 
@@ -323,8 +369,12 @@ def study_toml(study: Study, scenario_file: str = "scenario.toml") -> str:
              "randomization": dataclasses.asdict(study.randomization)}
     if study.grid:
         table["grid"] = study.grid
+    if study.encounter is not None:
+        table["encounter"] = study.encounter
     if study.sample is not None:
         table["sample"] = study.sample
+    if study.description:
+        table["description"] = study.description
     head = (f"# reformation study, resolved from {study.source!r}: {len(study.cells)} cells x {study.episodes} "
             f"episodes\n# fingerprint: {study.fingerprint}\n")
     return head + toml_text({"study": table})
