@@ -76,8 +76,9 @@ def test_paper_share_is_strictly_between_0_and_1(results):
     print(f"paper: d_m increases in {r.increased}/{r.samples} = {r.share_increased:.5f}")
     assert r.law == "paper" and r.samples == SAMPLES
     assert 0 < r.share_increased < 1
-    # Measured: 0.61535 (seed 0, samples 20000): Theorem 1 fails in about 38% of approaches.
-    assert r.share_increased == pytest.approx(PAPER_SHARE_SEED0, abs=0.03)
+    # Measured: 12307 / 20000 (seed 0): Theorem 1 fails in about 38% of approaches. Exact (the
+    # audit is deterministic for a seed); cross-checked by test_shares_counted_by_hand.
+    assert (r.increased, r.share_increased) == (12307, PAPER_SHARE_SEED0)
     assert r.increased + r.decreased + r.unchanged == r.samples
     assert r.unchanged == 0
     # For the paper law the finite step and the closed form agree everywhere.
@@ -89,16 +90,36 @@ def test_textbook_sign_is_the_mirror_image(results):
     paper, textbook = results["paper"], results["textbook"]
     print(f"textbook: d_m increases in {textbook.increased}/{textbook.samples} = {textbook.share_increased:.5f}")
     assert textbook.law == "paper (cross_sign=textbook)"
-    # Measured: 0.38545 (seed 0, samples 20000), below the paper's 0.61535.
-    assert textbook.share_increased == pytest.approx(TEXTBOOK_SHARE_SEED0, abs=0.03)
+    # Measured: 7709 / 20000 (seed 0), below the paper's 12307; cross-checked by hand below.
+    assert (textbook.increased, textbook.share_increased) == (7709, TEXTBOOK_SHARE_SEED0)
     assert textbook.share_increased < 0.5 < paper.share_increased
     # Same samples (same seed and gate), opposite s: the closed form flips exactly.
     assert textbook.closed_form_increased == paper.closed_form_decreased
     assert textbook.closed_form_decreased == paper.closed_form_increased
     # The finite step differs from the closed form only where one step crosses the line
-    # (measured: 16 of 20000 with dt = 1e-3), and not at all with a tiny step.
-    assert 0 < textbook.disagreements < 0.005 * SAMPLES
+    # (measured: 16 of 20000 with dt = 1e-3, 7709 - 7693: recorded, guards against change), and
+    # not at all with a tiny step.
+    assert textbook.disagreements == 16 == textbook.increased - paper.decreased
     assert approach_audit("paper:cross_sign=textbook", samples=SAMPLES, dt=1e-6).disagreements == 0
+
+
+@pytest.mark.parametrize(("name", "params", "increased"), [
+    ("paper", {}, 12307), ("textbook", {"cross_sign": "textbook"}, 7709), ("corrected", {}, 20000)])
+def test_shares_counted_by_hand(results, name, params, increased):
+    # The recorded counts, recounted without the audit's own step, threshold and tally: the
+    # same sampled configurations (audit.sample_approach with default_rng(0), as approach_audit
+    # draws them), the law's pushes, one Euler step P -> P - dt u of the relative position and
+    # d_m = |P x V| / |V| before and after, written out here. Shared with the audit: the sampler
+    # and the law.
+    P, V = audit.sample_approach(SAMPLES, np.random.default_rng(0), detection_radius=1.0, protection_radius=0.8)
+    law = make_law("corrected" if name == "corrected" else "paper", params)
+    u = law.pairwise(P, V, np.ones(SAMPLES, bool))
+    speed = np.hypot(V[:, 0], V[:, 1])
+    before = np.abs(P[:, 0] * V[:, 1] - P[:, 1] * V[:, 0]) / speed
+    Q = P - 1e-3 * u
+    after = np.abs(Q[:, 0] * V[:, 1] - Q[:, 1] * V[:, 0]) / speed
+    assert int((after > before).sum()) == increased == results[name].increased
+    assert int((after < before).sum()) == results[name].decreased == SAMPLES - increased
 
 
 def test_paper_counterexamples_really_decrease_d_m(results):

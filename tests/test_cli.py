@@ -82,8 +82,8 @@ def test_bad_input_exits_2_with_one_line(args, needle, tmp_path):
 def test_scenarios_lists_builtins():
     code, out, _ = run_cli("scenarios")
     assert code == 0
-    assert [line.split()[0] for line in out.splitlines()] == ["encounter", "paper-broken", "paper-circular",
-                                                              "paper-linear"]
+    assert [line.split()[0] for line in out.splitlines()] == ["corridor", "doorway", "encounter", "paper-broken",
+                                                              "paper-circular", "paper-linear", "two-formations"]
 
 
 def test_topology_json_on_scenario():
@@ -125,7 +125,11 @@ def test_audit_command():
     assert code == 0
     rows = {r["law"]: r for r in json.loads(out)}
     assert rows["corrected"]["share_increased"] == 1.0
-    assert 0.55 < rows["paper"]["share_increased"] < 0.68
+    # the JSON rows are the audit's own (deterministic for the seed), not a band around them
+    from reformation.studies.audit import approach_audit
+
+    assert rows["paper"] == json.loads(json.dumps(approach_audit("paper", samples=4000, seed=0).as_row()))
+    assert 0.55 < rows["paper"]["share_increased"] < 0.68            # about the 12307 / 20000 of test_audit
     code, out, _ = run_cli("audit", "--samples", "4000")
     assert code == 0 and "counterexample (paper)" in out
 
@@ -135,7 +139,9 @@ def test_audit_closed_loop_command():
     assert code == 0
     loop = {r["law"]: r for r in json.loads(out)["closed_loop"]}
     assert loop["none"]["encounters"] == 10
-    assert loop["none"]["collided"] >= loop["corrected"]["collided"]
+    # without avoidance the collisions are the drawn nominal ones (geometry, not simulation);
+    # corrected's count is recorded (seed 0: none of the 10) and only guards against change
+    assert loop["none"]["collided"] == loop["none"]["nominal_collided"] > loop["corrected"]["collided"] == 0
 
 
 def test_compare_command_writes_tables(tmp_path):

@@ -34,10 +34,24 @@ def rows(tiny_suite):
 
 
 def _reference(scenario, law):
-    """The metrics of one run, computed independently of compare.py."""
+    """One run's metrics, reached without compare.py and without the engine it runs on.
+
+    What is independent of what: compare_runs switches the law with law_scenario
+    (switch_law), simulates with record=False, which goes through the compiled engine
+    (simulation.backend = "auto"), and reduces the per-agent metrics in run_metrics; the
+    rows are then averaged by aggregate (numpy mean and std). Here the law is switched by
+    hand (the suite's scenarios use "none", a law of another family than "paper", so the new
+    law starts from its own defaults: avoidance = {"law": law}), the run goes through the
+    NumPy engine (the reference engine, simulation.backend = "numpy"), and the test sums and
+    averages with the statistics module. Shared with compare: the scenario parser and the
+    definitions of the metrics (checked against hand values in tests/metrics)."""
     raw = scenario_to_dict(scenario)
-    raw["avoidance"] = switch_law(raw["avoidance"], law)
-    return simulate(parse_scenario(raw), record=False).metrics
+    assert raw["avoidance"] == {"law": "none"}
+    raw["avoidance"] = {"law": law}
+    raw["simulation"] = {**raw["simulation"], "backend": "numpy"}
+    result = simulate(parse_scenario(raw), record=False)
+    assert result.engine == "numpy"
+    return result.metrics
 
 
 def test_rows_have_every_key_and_finite_numbers(rows):
@@ -54,6 +68,10 @@ def test_rows_have_every_key_and_finite_numbers(rows):
 
 
 def test_mean_and_std_match_a_hand_computation(rows, tiny_suite):
+    # compare's rows come from the compiled engine; the reference from the NumPy engine
+    # (tests/sim/test_compiled.py: the same positions to 1e-12 m, the same discrete metrics), so
+    # counts and flags are compared exactly and the continuous metrics to rounding.
+    assert simulate(tiny_suite[0][2], record=False).engine == "compiled"
     for r in rows:
         ms = [_reference(s, r["law"]) for _, _, s in tiny_suite]
         per_seed = {
@@ -61,15 +79,25 @@ def test_mean_and_std_match_a_hand_computation(rows, tiny_suite):
             "min_clearance": [m["min_clearance"] for m in ms],
             "links_broken": [m["links_broken"] for m in ms],
             "final_formation_error": [m["final_formation_error"] for m in ms],
-            "path_length": [sum(m["path_length"]) for m in ms],
-            "intervention_effort": [sum(m["intervention_effort"]) for m in ms],
+            "path_length": [math.fsum(m["path_length"]) for m in ms],
+            "intervention_effort": [math.fsum(m["intervention_effort"]) for m in ms],
         }
         for key, values in per_seed.items():
+            if key in ("collisions", "links_broken"):
+                assert r[f"{key}_mean"] == statistics.fmean(values)
+                assert r[f"{key}_std"] == statistics.pstdev(values)
+                continue
             assert r[f"{key}_mean"] == pytest.approx(statistics.fmean(values), rel=1e-12, abs=1e-15)
             assert r[f"{key}_std"] == pytest.approx(statistics.pstdev(values), rel=1e-9, abs=1e-12)
         recovery = [m["recovery_time"] for m in ms if m["recovery_time"] is not None]
         assert r["recovery_time_count"] == len(recovery)
+        if recovery:
+            assert r["recovery_time_mean"] == pytest.approx(statistics.fmean(recovery), rel=1e-12)
+        else:
+            assert r["recovery_time_mean"] is None and r["recovery_time_std"] is None
         assert r["formation_restored_share"] == statistics.fmean(m["formation_restored"] for m in ms)
+        # the two seeds differ, so the std is a real check of the spread, not 0 == 0
+        assert len(set(per_seed["min_clearance"])) == 2 and r["min_clearance_std"] > 0
     none = rows[1]
     assert none["intervention_effort_mean"] == 0.0
     assert rows[0]["intervention_effort_mean"] > 0.0
@@ -77,7 +105,8 @@ def test_mean_and_std_match_a_hand_computation(rows, tiny_suite):
 
 def test_aggregate_recovery_time_over_defined_seeds():
     base = {"scenario": "s", "law": "l", "law_params": "", "collisions": 0, "min_clearance": 1.0, "links_broken": 1,
-            "final_formation_error": 0.0, "formation_restored": True, "path_length": 1.0, "intervention_effort": 0.0}
+            "final_formation_error": 0.0, "formation_restored": True, "path_length": 1.0, "intervention_effort": 0.0,
+            "deadlocked_agents": 0, "wall_collisions": 0}
     runs = [{**base, "seed_index": k, "recovery_time": t} for k, t in enumerate([2.0, None, 4.0])]
     (row,) = aggregate(runs)
     assert (row["recovery_time_mean"], row["recovery_time_std"], row["recovery_time_count"]) == (3.0, 1.0, 2)
@@ -185,11 +214,19 @@ def test_closed_loop_audit_rows(closed_loop):
     assert none["collided"] == none["nominal_collided"]        # no avoidance: the drawn miss distances
 
 
-def test_closed_loop_none_collides_at_least_as_often_as_corrected(closed_loop):
-    """Seed 0, 20 encounters, oracle sensing: none 7 collisions (= its 7 drawn miss distances below 0.2 m), corrected 0, paper 0 (observed)."""
-    none, corrected, _ = closed_loop
-    assert none["collided"] >= corrected["collided"]
+def test_closed_loop_none_collides_more_often_than_corrected(closed_loop):
+    """Seed 0, 20 encounters, oracle sensing: none 7 collisions, corrected 0, paper 0.
+
+    Cross-checked: none's 7 are its 7 drawn nominal miss distances below the collision radius
+    (the geometry, apart from the simulation). corrected's and paper's 0 are recorded from this
+    run and only guard against change. The strict ">" is what the comparison means (with 0 and
+    0 a ">=" would pass for a no-avoidance law too)."""
+    none, corrected, paper = closed_loop
+    assert none["collided"] == none["nominal_collided"] == 7
+    assert corrected["collided"] == 0 and paper["collided"] == 0          # recorded: guards against change
+    assert none["collided"] > corrected["collided"]
     assert corrected["mean_min_clearance"] > none["mean_min_clearance"]
+    assert corrected["min_min_clearance"] >= corrected["collision_radius"] > none["min_min_clearance"]
 
 
 def test_closed_loop_audit_is_reproducible(closed_loop):

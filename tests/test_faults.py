@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from reformation.core.communication import deliver, init_comm
-from reformation.config.scenario import FaultsConfig, load_scenario, parse_scenario
+from reformation.config.scenario import FaultsConfig, load_scenario, parse_scenario, with_overrides
 from reformation.sim import build_model, initial_state, simulate, step
 
 ARCS = np.array([[1, 0], [0, 1]])        # a_21 and a_12: agents 1 <-> 2
@@ -127,7 +127,7 @@ def test_stop_transmitting(on_loss):
     assert r.metrics["max_simultaneous_loss"] == 1
 
 
-FIRST_KNOWN_WITH_MISSES = 18  # recorded from this test's run with seed 0 (rng below)
+FIRST_KNOWN_WITH_MISSES = 18  # recorded from this test's run with seed 0 (rng below); replayed by hand in the test
 
 
 def test_missed_samples_delay_detection():
@@ -155,6 +155,16 @@ def test_missed_samples_delay_detection():
     # instant is seen with P = 0.1, so the first estimate comes later than step 2.
     assert first > 2
     assert first == FIRST_KNOWN_WITH_MISSES
+    # Cross-check, by the model rather than by the record: the clean run above drew nothing from
+    # rng (no noise, no misses), and with misses each sampling instant (every 2nd step, t_s =
+    # 0.1 s) draws one uniform for the one in-range pair, missed when below 0.9; the estimate
+    # exists from the step of the second seen sample.
+    replay, seen = np.random.default_rng(0), 0
+    for k in range(0, 200, 2):
+        seen += replay.random() >= 0.9
+        if seen == 2:
+            break
+    assert k == first
 
 
 def test_faults_rerun_bit_identical():
@@ -162,3 +172,35 @@ def test_faults_rerun_bit_identical():
                                                    "bad_to_good": 0.3, "missed_sample_probability": 0.2},
                                       "sensing.noise_std": 0.02, "simulation.duration": 60.0})
     assert simulate(s, record=False).metrics == simulate(s, record=False).metrics
+
+
+@pytest.mark.parametrize("dynamics", ["double_integrator", "unicycle"])
+def test_stop_moving_freezes_position_heading_and_velocity(dynamics):
+    # With dynamics that carry a velocity or a heading, a stopped agent keeps its place and its
+    # heading and is at rest from the failure time on (its own state held, not only its command).
+    s = two_agent(failures=[{"agent": 2, "time": 2.0, "mode": "stop_moving"}],
+                  leader={"motion": "constant_velocity", "velocity": [0.2, 0.1]})
+    s = with_overrides(s, {"agents.dynamics": dynamics})
+    tr = simulate(s).trajectory
+    k = int(round(2.0 / 0.05))
+    p = tr["positions"][:, 0, 1]
+    assert not np.array_equal(p[k - 1], p[k - 2])                    # it was moving before
+    np.testing.assert_array_equal(p[k:], np.repeat(p[k:k + 1], len(p) - k, 0))
+    if "headings" in tr:
+        h = tr["headings"][:, 0, 1]
+        np.testing.assert_array_equal(h[k:], np.full(len(h) - k, h[k]))
+
+
+def test_a_stopped_agent_is_at_rest_in_the_dynamics_state():
+    # The held body of a stopped double integrator has zero velocity (what velocity-aware laws
+    # read as the agent's current velocity), not the velocity it had when it stopped.
+    s = with_overrides(two_agent(failures=[{"agent": 2, "time": 1.0, "mode": "stop_moving"}],
+                                 leader={"motion": "constant_velocity", "velocity": [0.2, 0.1]}),
+                       {"agents.dynamics": "double_integrator"})
+    model = build_model(s)
+    state = initial_state(model)
+    rng = np.random.default_rng(0)
+    for _ in range(int(round(1.0 / 0.05)) + 3):
+        state, _ = step(state, model, rng)
+    np.testing.assert_array_equal(state.body.velocities[0, 1], [0.0, 0.0])
+    assert np.any(state.body.velocities[0, 0] != 0.0)                 # the leader moves on

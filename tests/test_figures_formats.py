@@ -79,7 +79,8 @@ def test_comparison_charts_say_why_a_recovery_time_is_missing(tmp_path):
             {"scenario": "a", "law": "none", "runs": 1, "law_params": "", "formation_restored_share": 0.0,
              "recovery_time_mean": None, "recovery_time_std": None, "recovery_time_count": 0,
              "links_broken_mean": 2.0, "links_broken_std": 0.0}]
-    for key in ("collisions", "min_clearance", "final_formation_error", "path_length", "intervention_effort"):
+    for key in ("collisions", "min_clearance", "final_formation_error", "path_length", "intervention_effort",
+                "deadlocked_agents", "wall_collisions"):
         for r in rows:
             r[f"{key}_mean"], r[f"{key}_std"] = 1.0, 0.0
     import matplotlib.pyplot as plt

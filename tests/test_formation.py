@@ -225,3 +225,113 @@ def test_dense_small_formation_path_matches_arc_path(n):
     xi = pos - off[None]
     per_arc = formation_velocity(pos, off, arcs, active, gain=0.7, received=xi[:, arcs[:, 1]])
     np.testing.assert_allclose(dense, per_arc, rtol=1e-12, atol=1e-12)
+
+
+# --- the operator path (large swarms) and the trust-policy extra terms ------------------
+
+
+def _eq2_by_hand(xi, arcs, active, gain):
+    """eq. (2) one arc at a time, in arc order, in plain Python floats: u_i += eps (xi_j - xi_i)."""
+    B, n, _ = xi.shape
+    out = [[[0.0, 0.0] for _ in range(n)] for _ in range(B)]
+    for b in range(B):
+        for e, (i, j) in enumerate(arcs):
+            if active[b, e]:
+                for c in range(2):
+                    out[b][i][c] += float(xi[b, j, c]) - float(xi[b, i, c])
+    return gain * np.array(out)
+
+
+def _ring(n):
+    """A ring with chords to every other agent: in-degrees 2 to 4, not equal to the out-degrees."""
+    A = np.zeros((n, n), int)
+    for a in range(n):
+        A[a, (a + 1) % n] = A[a, (a - 1) % n] = 1
+        if a % 2 == 0:
+            A[a, (a + 5) % n] = A[a, (a + 8) % n] = 1
+    np.fill_diagonal(A, 0)
+    return A
+
+
+@pytest.mark.parametrize("n", [5, 32, 33, 40])
+def test_operator_path_equals_eq2_by_hand(n, rng):
+    # consensus_operator is the large-swarm path (a sparse product, the receivers with a down arc
+    # summed again) above CONSENSUS_DENSE_MAX_AGENTS agents, and the arc sums in arc order below
+    # it: both against the hand loop, with some arcs down and one receiver with all its arcs down.
+    from reformation.core import sizes
+    from reformation.core.formation import consensus_operator
+
+    arcs = arcs_from_adjacency(_ring(n))
+    op = consensus_operator(arcs, n)
+    assert (op.dense is None) == (n > sizes.CONSENSUS_DENSE_MAX_AGENTS)
+    pos, off = rng.normal(size=(3, n, 2)), rng.normal(size=(n, 2))
+    active = rng.random((3, len(arcs))) < 0.8
+    active[0, [0, len(arcs) - 1]] = False                   # an arc of the first and of the last receiver down
+    active[1, arcs[:, 0] == 2] = False                      # receiver 2 of episode 1: every arc down
+    active[2] = True                                        # episode 2: every arc up
+    got = formation_velocity(pos, off, arcs, active, gain=0.3, operator=op)
+    want = _eq2_by_hand(pos - off[None], arcs, active, 0.3)
+    # to rounding: the sums' order (np.add.reduceat's, or a sparse product's) is not the hand loop's;
+    # the values are O(1), so 1e-13 is a few hundred ulps of the largest term
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+    np.testing.assert_array_equal(got[1, 2], [0.0, 0.0])
+    all_up = formation_velocity(pos[2:], off, arcs, np.ones((1, len(arcs)), bool), gain=0.3, operator=op)
+    np.testing.assert_allclose(all_up[0], want[2], rtol=0, atol=1e-13)
+    # with delivered messages (delay, hold) the operator is not used: the received xi_j enter
+    received = rng.normal(size=(3, len(arcs), 2))
+    got = formation_velocity(pos, off, arcs, active, gain=0.3, received=received, operator=op)
+    xi = pos - off[None]
+    by_hand = np.zeros((3, n, 2))
+    for b in range(3):
+        for e, (i, j) in enumerate(arcs):
+            if active[b, e]:
+                by_hand[b, i] += received[b, e] - xi[b, i]
+    np.testing.assert_allclose(got, 0.3 * by_hand, rtol=0, atol=1e-13)
+
+
+def test_dense_and_admitted_consensus_terms_by_hand(rng):
+    # The extra terms of an open trust policy: eps sum_k admitted_ik (xi_k - xi_i), on a dense
+    # mask and on the same pairs as arrays, against the sum written out.
+    from types import SimpleNamespace
+
+    from reformation.core.formation import admitted_consensus_velocity, dense_consensus_velocity
+
+    B, N, K = 2, 3, 4
+    xi_self, xi_others = rng.normal(size=(B, N, 2)), rng.normal(size=(B, K, 2))
+    mask = rng.random((B, N, K)) < 0.5
+    mask[0, 0] = [True, True, False, True]
+    want = np.zeros((B, N, 2))
+    for b in range(B):
+        for i in range(N):
+            for k in range(K):
+                if mask[b, i, k]:
+                    want[b, i] += xi_others[b, k] - xi_self[b, i]
+    want *= 0.7
+    np.testing.assert_allclose(dense_consensus_velocity(xi_self, xi_others, mask, gain=0.7), want, rtol=0, atol=1e-14)
+    e, i, k = np.nonzero(mask)
+    pairs = SimpleNamespace(episode=e, i=i, j=k)
+    np.testing.assert_allclose(admitted_consensus_velocity(xi_self, xi_others, pairs, gain=0.7), want, rtol=0,
+                               atol=1e-14)
+
+
+def test_consensus_operator_needs_sorted_arcs_each_once():
+    from reformation.core.formation import consensus_operator
+
+    consensus_operator(np.array([[0, 1], [1, 0]]), 2)                   # row-major: fine
+    consensus_operator(np.array([[1, 0]]), 2)                           # one arc: sorted
+    for bad in ([[1, 0], [0, 1]], [[0, 1], [0, 1]]):                     # two unsorted; one arc twice
+        with pytest.raises(ValueError, match="sorted row-major, each once"):
+            consensus_operator(np.array(bad), 2)
+
+
+def test_one_arc_and_the_received_messages_enter_eq2():
+    # A single arc (agent 0 hears agent 1), and the received (delayed/held) xi_j in place of the
+    # sender's current one: u_0 = eps (xi_received - xi_0), u_1 = 0.
+    pos = np.array([[[0.0, 0.0], [2.0, 1.0]]])
+    off = np.array([[0.0, 0.0], [1.0, 0.0]])
+    arcs = np.array([[0, 1]])
+    up = np.array([[True]])
+    np.testing.assert_array_equal(formation_velocity(pos, off, arcs, up, gain=0.5), [[[0.5, 0.5], [0.0, 0.0]]])
+    received = np.array([[[3.0, -1.0]]])                               # xi_1 as it arrived, (B, E, 2)
+    np.testing.assert_array_equal(formation_velocity(pos, off, arcs, up, gain=0.5, received=received),
+                                  [[[1.5, -0.5], [0.0, 0.0]]])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -155,16 +157,116 @@ def test_links_down_matches_slow_reference():
     assert links_down(np.zeros((3, 0), bool), np.zeros(0, int), 0).shape == (3, 0)
 
 
-def test_memoryless_fast_path_equals_general_rule():
-    # h = 0, dwell 0 takes a shortcut; the general update with a tiny hysteresis and the
-    # definition A' = A o 1[d <= R_c] must agree with it step after step.
-    from reformation.core.links import arc_lengths, init_links, update_links
+def _rule_by_hand(up, streak, d, rc, h, dwell):
+    """Eq. (11) with hysteresis and dwell, one arc at a time in plain Python (the reference of
+    the tests below; it shares nothing with reformation.core.links but the definitions)."""
+    new_up, new_streak = [], []
+    for was_up, count, dist in zip(up, streak, d):
+        if was_up:
+            new_up.append(dist <= rc)                   # an up link stays up while d <= R_c
+            new_streak.append(0)
+            continue
+        count = count + 1 if dist <= rc - h else 0      # consecutive restorable steps
+        restored = count > dwell
+        new_up.append(restored)
+        new_streak.append(0 if restored else count)
+    return new_up, new_streak
 
+
+def _distances_by_hand(p, arcs):
+    return [[math.sqrt((p[b, i, 0] - p[b, j, 0]) ** 2 + (p[b, i, 1] - p[b, j, 1]) ** 2) for i, j in arcs]
+            for b in range(p.shape[0])]
+
+
+def test_memoryless_fast_path_equals_general_rule():
+    # h = 0, dwell 0 takes a shortcut (d <= R_c alone). Two references, step after step:
+    # * the general update (the hysteresis/dwell branch), reached with the smallest positive
+    #   hysteresis, 5e-324: R_c - 5e-324 == R_c in floating point, so its restore condition is
+    #   exactly d <= R_c and, with dwell 0, a down link in range is restored at once;
+    # * the rule written out per arc in plain Python (_rule_by_hand) on distances computed
+    #   per arc in plain Python.
     rng = np.random.default_rng(3)
+    rc, tiny = 2.5, 5e-324
+    assert tiny > 0 and rc - tiny == rc
     arcs = np.array([[0, 1], [1, 0], [2, 1], [3, 2], [0, 3]])
     p = rng.normal(size=(4, 4, 2)) * 2
-    st = init_links(p, arcs, comm_range=2.5)
+    fast = general = init_links(p, arcs, comm_range=rc)
+    hand_up = [[d <= rc for d in row] for row in _distances_by_hand(p, arcs)]
+    hand_streak = [[0] * len(arcs) for _ in range(p.shape[0])]
+    changes = 0
     for _ in range(30):
         p = p + rng.normal(size=p.shape) * 0.4
-        st = update_links(st, p, arcs, comm_range=2.5)
-        np.testing.assert_array_equal(st.up, arc_lengths(p, arcs) <= 2.5)
+        before = fast.up.copy()
+        fast = update_links(fast, p, arcs, comm_range=rc)
+        general = update_links(general, p, arcs, comm_range=rc, hysteresis=tiny)
+        for b, row in enumerate(_distances_by_hand(p, arcs)):
+            hand_up[b], hand_streak[b] = _rule_by_hand(hand_up[b], hand_streak[b], row, rc, 0.0, 0)
+        np.testing.assert_array_equal(fast.up, general.up)
+        np.testing.assert_array_equal(fast.up, np.array(hand_up))
+        np.testing.assert_array_equal(general.streak, np.array(hand_streak))
+        changes += int((fast.up != before).sum())
+    assert changes > 10                                  # the walk really breaks and restores links
+
+
+@settings(max_examples=60)
+@given(graphs_and_walks())
+def test_general_update_equals_the_rule_by_hand(args):
+    # The hysteresis/dwell update against _rule_by_hand, arc by arc, on random walks (h, dwell
+    # drawn; h = 0 with dwell = 0 is the fast path, compared all the same).
+    A, b, seed, h, dwell = args
+    rng = np.random.default_rng(seed)
+    arcs = arcs_from_adjacency(A)
+    pos = rng.uniform(-4, 4, (b, A.shape[0], 2))
+    s = init_links(pos, arcs, comm_range=RC)
+    up = [[d <= RC for d in row] for row in _distances_by_hand(pos, arcs)]
+    streak = [[0] * len(arcs) for _ in range(b)]
+    for _ in range(25):
+        pos = pos + rng.normal(0, 0.5, pos.shape)
+        s = update_links(s, pos, arcs, comm_range=RC, hysteresis=h, dwell_steps=dwell)
+        for e, row in enumerate(_distances_by_hand(pos, arcs)):
+            up[e], streak[e] = _rule_by_hand(up[e], streak[e], row, RC, h, dwell)
+        np.testing.assert_array_equal(s.up, np.array(up, bool).reshape(s.up.shape))
+        if h or dwell:
+            np.testing.assert_array_equal(s.streak, np.array(streak, int).reshape(s.streak.shape))
+
+
+@pytest.mark.parametrize(("hysteresis", "dwell"), [(0.5, 0), (0.0, 2), (0.5, 2)])
+def test_an_up_link_stays_up_at_exactly_the_range(hysteresis, dwell):
+    # The keep-up condition of the hysteresis/dwell branch is d <= R_c, inclusive like eq. (11):
+    # at d = R_c exactly an up link stays up; one ulp beyond, it breaks.
+    assert _walk([3.0, 3.0], hysteresis=hysteresis, dwell_steps=dwell) == [True, True]
+    assert _walk([3.0, np.nextafter(3.0, 4.0)], hysteresis=hysteresis, dwell_steps=dwell) == [True, False]
+
+
+def test_arc_lengths_through_the_pairs_equal_the_direct_ones():
+    # arc_lengths with pairs/link_of_arc measures each unordered pair once and copies it to its
+    # arcs: the same numbers as measuring every arc, and both equal the plain-Python distances.
+    rng = np.random.default_rng(11)
+    arcs = np.array([[0, 1], [1, 0], [2, 0], [1, 2], [2, 1], [3, 2]])
+    pairs, link_of_arc = link_pairs(arcs)
+    p = rng.normal(size=(3, 4, 2))
+    direct = arc_lengths(p, arcs)
+    np.testing.assert_array_equal(arc_lengths(p, arcs, pairs=pairs, link_of_arc=link_of_arc), direct)
+    np.testing.assert_allclose(direct, _distances_by_hand(p, arcs), rtol=1e-15, atol=0)
+
+
+def test_link_pairs_wide_indices_take_the_general_path():
+    # Agent numbers past 2**31 do not fit the one-key sort (lo * m + hi); the np.unique(axis=0)
+    # path must give the same pairs and arc map.
+    big = 2**31 + 5
+    arcs = np.array([[big, 3], [3, big], [7, 3]], dtype=np.int64)
+    pairs, arc_link = link_pairs(arcs)
+    np.testing.assert_array_equal(pairs, [[3, 7], [3, big]])
+    np.testing.assert_array_equal(arc_link, [1, 1, 0])
+
+
+@pytest.mark.parametrize(("hysteresis", "dwell", "expected"), [
+    # h = 1: restore only at d <= R_c - 1 = 2; 2.5 stays down, 2.0 restores
+    (1.0, 0, [False, False, True]),
+    # dwell 1, no hysteresis: the first step back in range counts 1, the second restores
+    (0.0, 1, [False, False, True]),
+])
+def test_unit_hysteresis_and_unit_dwell_are_not_the_memoryless_rule(hysteresis, dwell, expected):
+    # h = 1 and dwell = 1 (not only 0.5 and 2): the memoryless shortcut is for h = 0 with dwell 0 only.
+    d = [3.5, 2.5, 2.0] if hysteresis else [3.5, 2.5, 2.5]
+    assert _walk(d, hysteresis=hysteresis, dwell_steps=dwell) == expected

@@ -15,7 +15,7 @@ from reformation.config.scenario import (
 from reformation.config.validation import InputError
 from reformation.sim import build_model
 
-BUILTINS = ["encounter", "paper-broken", "paper-circular", "paper-linear"]
+BUILTINS = ["corridor", "doorway", "encounter", "paper-broken", "paper-circular", "paper-linear", "two-formations"]
 
 
 def raw_of(name):

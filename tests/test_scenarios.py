@@ -45,10 +45,23 @@ def test_paper_linear_recorded(runs):
     assert m["link_events"]["1-4"]["arc_breaks"] == 2
     assert [n > 0 for n in m["avoidance_active_steps"]] == [True, False, False, True, False]
     assert m["collisions"] == 0
-    assert m["min_clearance"] == pytest.approx(0.21572, abs=1e-4)
+    # Recorded numbers (they guard against change: 0.21572 m, 2 arcs, 13.2 s, 10.1 s = frame 202) ...
+    assert m["min_clearance"] == pytest.approx(0.21572, abs=1e-5)
     assert m["max_simultaneous_outage"] == 2
-    assert m["recovery_time"] == pytest.approx(13.2, abs=0.06)
-    assert m["settle_time"] == pytest.approx(10.1, abs=0.06)
+    assert m["recovery_time"] == pytest.approx(13.2, abs=1e-9)
+    assert m["settle_time"] == pytest.approx(10.1, abs=1e-9)
+    # ... each cross-checked here from the recorded trajectory, by the definitions of docs/metrics.md
+    tr, tol = runs["paper-linear"].trajectory, runs["paper-linear"].scenario.metrics.settle_tolerance
+    t, up, emax = tr["t"], tr["up"][:, 0], tr["error"][:, 0].max(axis=1)
+    k_s = next(k for k in range(len(t)) if emax[k] <= tol and up[k].all())
+    assert m["settle_time"] == t[k_s]
+    down = (~up).sum(axis=1)
+    assert m["max_simultaneous_outage"] == down[k_s + 1:].max()
+    k_break = next(k for k in range(k_s + 1, len(t)) if (up[k - 1] & ~up[k]).any())
+    k_up = next(k for k in range(len(t)) if up[k:].all())
+    assert m["recovery_time"] == t[k_up] - t[k_break]
+    pos, obs = tr["positions"][:, 0], tr["obstacles"][:, 0]
+    assert m["min_clearance"] == pytest.approx(np.linalg.norm(pos[:, :, None] - obs[:, None], axis=-1).min(), rel=1e-15)
 
 
 def test_paper_linear_without_avoidance_collides(runs_without_avoidance):

@@ -24,12 +24,12 @@ ROOT = Path(__file__).resolve().parents[1]
 SECTIONS = {"simulation": sc.SimulationConfig, "agents": sc.AgentsConfig, "formation": sc.FormationConfig,
             "leader": sc.LeaderConfig, "sensing": sc.SensingConfig, "topology": sc.TopologyConfig,
             "metrics": sc.MetricsConfig, "faults": sc.FaultsConfig, "obstacles": sc.ObstacleConfig,
-            "failures": sc.FailureConfig, "intruders": sc.IntruderConfig}
+            "failures": sc.FailureConfig, "intruders": sc.IntruderConfig, "walls": sc.WallConfig}
 
 
 def test_every_table_is_listed():
     assert TABLES == ["scenario", "simulation", "agents", "formation", "leader", "sensing", "avoidance",
-                      "topology", "metrics", "faults", "obstacles", "failures", "intruders"]
+                      "topology", "metrics", "faults", "obstacles", "walls", "failures", "intruders"]
 
 
 def test_every_field_of_every_table_has_a_row_with_documentation():

@@ -92,6 +92,10 @@ def test_detection_is_per_agent_and_inclusive():
     agents = np.array([[[0.0, 0.0], [-0.5, 0.25], [4.0, 0.0]]])
     s = init_sensing(1, 3, 1)
     s = sample(s, agents, obstacle_at(0.0), 0.0, detection_radius=R, noise_std=0.0, rng=None)
+    # first sample: agent 1 at exactly d_R = R is detected (count 1), agent 2 is not
+    assert np.hypot(0.5 + 0.5, 0.25 - 0.25) == R
+    np.testing.assert_array_equal(s.count[0, :, 0], [1, 1, 0])
+    np.testing.assert_array_equal(s.sample_pos[0, 1, 0], [0.5, 0.25])
     s = sample(s, agents, obstacle_at(TS), TS, detection_radius=R, noise_std=0.0, rng=None)
     # second sample: obstacle at (0.53125, 0.1875); agent 1 is then 1.0312 m away -> lost.
     np.testing.assert_array_equal(s.count[0, :, 0], [2, 0, 0])
@@ -147,3 +151,21 @@ def test_zero_noise_is_exact_without_rng():
     s = _run_noisy(None, 0.0)
     np.testing.assert_array_equal(s.velocity[0, 0, 0], V_OBS)
     np.testing.assert_array_equal(s.sample_pos[0, 0, 0], obstacle_at(3 * TS)[0, 0])
+
+
+def test_a_second_sample_at_the_same_instant_gives_no_estimate():
+    # eq. (3) divides by the time between the two samples; a repeated sample at the same instant
+    # (elapsed = 0) must not be taken as a second sample to difference against: the velocity
+    # keeps its previous value (0 here, finite), in the dense and in the pair-keyed state alike.
+    from reformation.core.sensing import init_pair_sensing, sample_pairs
+
+    pos = obstacle_at(0.0)
+    s = step(step(init_sensing(1, 1, 1), 0.0), 0.0)
+    np.testing.assert_array_equal(s.velocity[0, 0, 0], [0.0, 0.0])
+    q = init_pair_sensing(1, 1, 1)
+    for _ in range(2):
+        q = sample_pairs(q, AGENT, pos, 0.0, detection_radius=R, noise_std=0.0, rng=None, search="dense")
+    np.testing.assert_array_equal(q.velocity, [[0.0, 0.0]])
+    # and a later sample then differences against the last one as usual
+    s = step(s, TS)
+    np.testing.assert_array_equal(s.velocity[0, 0, 0], V_OBS)

@@ -140,3 +140,52 @@ def test_cbf_infeasibility_is_counted_in_the_metrics():
     assert m["infeasible_steps"][0] >= 1
     free = {**raw, "obstacles": raw["obstacles"][:1]}
     assert simulate(parse_scenario(free), record=False).metrics["infeasible_steps"] == [0]
+
+
+def test_where_episodes_merges_batch_fields_row_by_row():
+    # Episodes on clocks of their own (a vector environment after an autoreset): the new state
+    # in the masked episodes, the old one elsewhere; fields without the batch axis (or of
+    # another shape) come from the new state.
+    import dataclasses
+
+    from reformation.sim.step import where_episodes
+
+    @dataclasses.dataclass(frozen=True)
+    class S:
+        per_episode: np.ndarray      # (B, 2)
+        shared: np.ndarray           # (2,): not per episode
+        label: str
+
+    new = S(np.array([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]), np.array([7.0, 7.0]), "new")
+    old = S(np.zeros((3, 2)), np.array([0.0, 0.0]), "old")
+    out = where_episodes(np.array([True, False, True]), new, old)
+    np.testing.assert_array_equal(out.per_episode, [[1.0, 1.0], [0.0, 0.0], [3.0, 3.0]])
+    np.testing.assert_array_equal(out.shared, [7.0, 7.0])
+    assert out.label == "new"
+
+
+def test_an_action_is_added_to_the_command_or_replaces_it():
+    # The slot of a learning agent's correction: with action a, the desired velocity is
+    # nominal + u_obs + a (u_obs = 0 here: law none); with replace=True it is a alone.
+    # By hand from test_euler_step_by_hand: nominal (0, 0) and (2, -1).
+    model = build_model(two_agent())
+    a = np.array([[[0.5, 0.0], [0.0, 1.0]]])
+    _, info = step(initial_state(model), model, np.random.default_rng(0), action=a)
+    np.testing.assert_array_equal(info.desired[0], [[0.5, 0.0], [2.0, 0.0]])
+    nxt, info = step(initial_state(model), model, np.random.default_rng(0), action=a, replace=True)
+    np.testing.assert_array_equal(info.desired[0], a[0])
+    np.testing.assert_allclose(nxt.positions[0], [[0.025, 0.0], [-3.0, 1.05]], rtol=0, atol=1e-15)
+    _, info = step(initial_state(model), model, np.random.default_rng(0))
+    np.testing.assert_array_equal(info.desired[0], [[0.0, 0.0], [2.0, -1.0]])
+
+
+@pytest.mark.parametrize("mode", ["estimate", "oracle"])
+def test_pair_keyed_sensing_in_the_loop_equals_the_dense_one(mode):
+    # neighbor_search = "tree" keeps the sensing state per (agent, obstacle) pair; the run must
+    # be the dense one's, for the estimate (eq. 3) and for the oracle alike.
+    over = {"sensing.mode": mode, "simulation.duration": 60.0}
+    dense = simulate(load_scenario("paper-linear", {**over, "simulation.neighbor_search": "dense"}))
+    tree = simulate(load_scenario("paper-linear", {**over, "simulation.neighbor_search": "tree"}))
+    assert build_model(tree.scenario).pair_sensing and not build_model(dense.scenario).pair_sensing
+    assert sum(dense.metrics["avoidance_active_steps"]) > 0
+    np.testing.assert_allclose(tree.trajectory["positions"], dense.trajectory["positions"], rtol=0, atol=1e-12)

@@ -37,8 +37,8 @@ def test_static_and_stationary_are_synonyms_in_both_tables():
 
 def test_the_motion_message_lists_both_words():
     assert _message(load_scenario, "paper-linear", {"obstacles.0.motion": "statik"}) == (
-        "obstacles[0].motion must be one of static (or stationary), linear, circular, waypoints; "
-        "got 'statik'; did you mean 'static'?")
+        "obstacles[0].motion must be one of static (or stationary), linear, circular, waypoints, patrol, loop, "
+        "profile, random_walk; got 'statik'; did you mean 'static'?")
     assert _message(load_scenario, "paper-linear", {"leader.motion": "stationnary"}) == (
         "leader.motion must be one of stationary (or static), constant_velocity, waypoints; "
         "got 'stationnary'; did you mean 'stationary'?")

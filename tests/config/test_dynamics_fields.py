@@ -82,7 +82,7 @@ def test_the_resolved_file_keeps_the_preset_values():
     ({"agents.preset": "gritbot"}, "agents.preset must be one of gritsbot; got 'gritbot'; did you mean 'gritsbot'?"),
     ({"agents.dynamic": "unicycle"}, ("unknown key 'agents.dynamic' in override 'agents.dynamic'; did you mean "
                                      "'dynamics'? (valid: positions, offsets, leader, collision_radius, dynamics, headings, projection_distance, "
-                                     "max_speed, max_turn_rate, max_acceleration, velocity_gain, preset)")),
+                                     "max_speed, max_turn_rate, max_acceleration, velocity_gain, preset, non_reactive)")),
 ])
 def test_exact_messages(override, message):
     with pytest.raises(InputError) as err:

@@ -89,16 +89,18 @@ def test_radius_on_a_linear_obstacle_is_refused():
 
 @pytest.mark.parametrize("table, message", [
     ({"motion": "circular", "center": [1.0, 1.0], "radius": 0.4, "start_time": 5.0},
-     "obstacles[0].start_time applies to motions 'linear' and 'waypoints' only; got 5.0 with motion 'circular'"),
+     "obstacles[0].start_time applies to motions 'linear', 'waypoints', 'patrol', 'loop', 'profile' and "
+     "'random_walk' only; got 5.0 with motion 'circular'"),
     ({"motion": "circular", "center": [1.0, 1.0], "radius": 0.4, "position": [1.0, 1.0]},
-     "obstacles[0].position applies to motions 'static', 'linear' and 'waypoints' only; got [1.0, 1.0] with "
-     "motion 'circular'"),
+     "obstacles[0].position applies to motions 'static', 'linear', 'waypoints', 'patrol', 'loop', 'profile' and "
+     "'random_walk' only; got [1.0, 1.0] with motion 'circular'"),
     ({"motion": "static", "position": [1.0, 1.0], "velocity": [0.0, 0.0]},
      "obstacles[0].velocity applies to motion 'linear' only; got [0.0, 0.0] with motion 'static'"),
     ({"motion": "linear", "velocity": [1.0, 0.0], "loop": True},
-     "obstacles[0].loop applies to motion 'waypoints' only; got True with motion 'linear'"),
+     "obstacles[0].loop applies to motions 'waypoints' and 'profile' only; got True with motion 'linear'"),
     ({"motion": "static", "speed": 0.0},        # a key given is refused even at its default value
-     "obstacles[0].speed applies to motion 'waypoints' only; got 0.0 with motion 'static'"),
+     "obstacles[0].speed applies to motions 'waypoints', 'patrol', 'loop' and 'random_walk' only; got 0.0 with "
+     "motion 'static'"),
 ])
 def test_a_field_of_another_motion_is_refused(table, message):
     assert _message(parse_scenario, _raw(obstacles=[table])) == message
@@ -137,8 +139,8 @@ def test_the_resolved_file_writes_the_motion_s_own_fields_only(name):
     raw = tomllib.loads(dumps(s))
     assert parse_scenario(raw) == s
     shared = {"motion", "collision_radius"}
-    own = {"linear": {"position", "velocity", "start_time"},
-           "circular": {"center", "radius", "angular_velocity", "phase"}}
+    own = {"linear": {"position", "velocity", "start_time", "bounce"},
+           "circular": {"center", "radius", "angular_velocity", "phase", "bounce"}}
     for table, o in zip(raw["obstacles"], s.obstacles):
         assert set(table) == shared | own[o.motion]
     assert set(raw["leader"]) == {"motion", "velocity", "start_time", "goal", "tracking_gain"}

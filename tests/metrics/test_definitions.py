@@ -95,12 +95,12 @@ ROWS = ["min_clearance", "min_agent_separation", "collisions", "collision_time",
         "arc_break_events", "links_recovered", "transient_link_breaks", "links_down_at_end", "arcs_down_at_end",
         "max_simultaneous_outage", "max_simultaneous_link_outage", "extra_links", "intruder_links",
         "packets_lost", "packet_loss_rate", "max_simultaneous_loss", "formation_restored", "recovery_time",
-        "restore_time"]
+        "restore_time", "min_wall_clearance", "wall_collisions", "deadlocked_agents"]
 PER_AGENT = ["min_clearance_per_agent", "time_in_protection", "avoidance_active_steps", "intervention_effort",
              "path_length", "infeasible_steps"]
 PER_LINK = ["breaks", "arc_breaks", "arc_recoveries", "transient_breaks", "down_at_end"]
 NULLABLE = {"min_clearance", "min_clearance_per_agent", "min_agent_separation", "settle_time", "recovery_time",
-            "restore_time"}
+            "restore_time", "min_wall_clearance"}
 
 
 def test_the_default_set_produces_exactly_the_documented_metrics():

@@ -17,6 +17,9 @@ from reformation.studies.swarm import lattice_swarm
 from .frames import assert_identical, record
 from .reference_accumulator import MetricsAccumulator as Reference
 
+# the observers the previous accumulator has (the walls and deadlock metrics came later)
+PREVIOUS = tuple(c for c in DEFAULT_METRICS if c.name not in ("walls", "deadlock"))
+
 INTRUDER = [{"motion": "static", "position": [4.0, 6.0], "forged_offset": [2.0, 2.0]}]
 
 
@@ -29,14 +32,14 @@ def _reference(run):
 
 
 def _new(run):
-    m = Metrics(run.context, DEFAULT_METRICS)
+    m = Metrics(run.context, PREVIOUS)
     for f in run.frames:
         m.update(f)
     return m.finalize(run.t_end).to_dicts(run.link_pairs), m
 
 
 def _wrapper(run):
-    acc = MetricsAccumulator(**run.reference_kwargs(), metrics=DEFAULT_METRICS)
+    acc = MetricsAccumulator(**run.reference_kwargs(), metrics=PREVIOUS)
     for f in run.frames:
         acc.update(f.t, f.positions, f.obstacles, f.up, f.u_obs, f.velocity, f.error, lost=f.lost, silent=f.silent,
                    admitted_extra=f.admitted_extra, infeasible=f.infeasible)

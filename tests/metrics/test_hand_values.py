@@ -58,8 +58,9 @@ def _also_equal_to_the_previous_implementation():
     equals the previous accumulator's."""
     _RUNS.clear()
     yield
-    for new, ref in _RUNS:
-        assert_identical(new, ref)
+    for new, ref in _RUNS:       # the previous accumulator has no walls or deadlock metrics (they came later)
+        added = ("min_wall_clearance", "wall_collisions", "deadlocked_agents")
+        assert_identical([{k: v for k, v in d.items() if k not in added} for d in new], ref)
 
 
 def far_agents(K, B, N):

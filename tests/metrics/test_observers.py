@@ -12,7 +12,7 @@ from reformation.metrics import (BOOKKEEPING, DEFAULT_METRICS, Metric, MetricFra
 from .frames import record
 
 DEFAULT_NAMES = ("proximity", "effort", "settling", "formation_error", "link_events", "admission",
-                 "communication", "infeasible", "recovery")
+                 "communication", "infeasible", "recovery", "walls", "deadlock")
 
 
 # --- a user's metric: one class, one registration -------------------------------------------
@@ -89,7 +89,7 @@ def test_a_metric_registered_from_outside_the_package(user_metrics, linear_run):
     d = table.to_dicts()
     keys = list(d[0])
     # new flat keys come after the default ones, before the per-link group and the bookkeeping
-    assert keys[keys.index("restore_time") + 1:] == ["max_speed", "steps_settled", "link_events", *BOOKKEEPING]
+    assert keys[keys.index("deadlocked_agents") + 1:] == ["max_speed", "steps_settled", "link_events", *BOOKKEEPING]
     assert d[0]["max_speed"] == float(speed[0])
     # the rollout's accumulator runs the registered set too
     acc = MetricsAccumulator(**linear_run.reference_kwargs())
@@ -188,7 +188,7 @@ def test_nullable_columns_hold_nan_for_none():
             assert (d[b][name] is None) == bool(np.isnan(table.rows[name][b]))
     assert any(m["recovery_time"] is None for m in d)
     assert table.nullable == {"min_clearance", "min_clearance_per_agent", "min_agent_separation", "settle_time",
-                              "recovery_time", "restore_time"}
+                              "recovery_time", "restore_time", "min_wall_clearance"}
 
 
 def test_frames_are_frozen(linear_run):

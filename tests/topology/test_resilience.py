@@ -571,3 +571,64 @@ def test_complete_digraphs(n):
     assert R.fixed_root_resilience(K, 0) == n - 2  # every agent hears n - 1 others
     assert R.any_root_resilience(K) == 2 * (n - 1) - 1  # two singletons, n - 1 arcs each
     assert R.verify_packing(K, 0, R.arborescence_packing(K, 0, n - 1))
+
+
+# ---------------------------------------------------------------------------------------
+# Cases found by mutation testing (tools/mutate.py, docs/testing.md)
+# ---------------------------------------------------------------------------------------
+
+
+def any_root_by_enumeration(A) -> int:
+    """Largest n such that every deletion of n arcs leaves a spanning arborescence (networkx
+    reachability, no code of resilience.py)."""
+    arcs = [tuple(a) for a in np.argwhere(A)]
+    n = -1
+    while n + 1 <= len(arcs) and all(has_spanning_arborescence(delete(A, gone))
+                                     for gone in itertools.combinations(arcs, n + 1)):
+        n += 1
+    return n
+
+
+# No agent without in-neighbours, and the pair search improves on the in-degree bound twice
+# (first to 2, then to 1): the search must not stop at the first improvement.
+TWO_IMPROVEMENTS = np.array([[0, 1, 0, 0, 0, 1], [0, 0, 1, 0, 0, 1], [0, 1, 0, 0, 0, 1], [0, 1, 0, 0, 0, 1],
+                             [0, 1, 0, 0, 0, 0], [0, 1, 0, 1, 0, 0]])
+
+
+# Two source components {1, 3} and {4, 5, 6} (2 hears 3; no agent without in-neighbours): no
+# spanning arborescence, c = 0, which the pair search reaches only after an improvement to 1.
+TWO_SOURCES = np.array([[0, 0, 1, 0, 0, 0], [0, 0, 1, 0, 0, 0], [1, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1],
+                        [0, 0, 0, 1, 0, 1], [0, 0, 0, 0, 1, 0]])
+
+
+def test_any_root_search_runs_past_its_first_improvement():
+    assert not (TWO_IMPROVEMENTS.sum(axis=1) == 0).any()
+    assert R.any_root_resilience(TWO_IMPROVEMENTS) == any_root_by_enumeration(TWO_IMPROVEMENTS) == 0
+    assert len(R.min_any_root_cut(TWO_IMPROVEMENTS).arcs) == 1
+    assert not (TWO_SOURCES.sum(axis=1) == 0).any() and not has_spanning_arborescence(TWO_SOURCES)
+    assert R.any_root_resilience(TWO_SOURCES) == any_root_by_enumeration(TWO_SOURCES) == -1
+    assert R.min_any_root_cut(TWO_SOURCES).arcs == ()
+
+
+@pytest.mark.parametrize("bad", [[(1.0, 0)], [(True, 0)], [(np.bool_(True), 0)], [(2, 0)], [(0, 2)], [(1, 0, 0)], [5]])
+def test_verify_packing_refuses_malformed_arcs(bad):
+    two = np.array([[0, 1], [1, 0]])
+    assert R.verify_packing(two, 1, [[(0, 1)]])
+    assert R.verify_packing(two, 1, [bad]) is False
+
+
+def test_min_any_root_cut_of_one_and_two_agents():
+    assert R.min_any_root_cut(np.zeros((1, 1), int)) == R.AnyRootCut((), ())
+    two = np.array([[0, 1], [1, 0]])                      # 1 <-> 2: either arc alone keeps a tree
+    cut = R.min_any_root_cut(two)
+    assert R.any_root_resilience(two) == any_root_by_enumeration(two) == 1
+    assert sorted(cut.arcs) == [(0, 1), (1, 0)] and sorted(cut.sources) == [(0,), (1,)]
+
+
+def test_analyze_warns_when_no_step_is_stable():
+    # the root (0) reaches nobody: the spectral bound is 0 and analyze says so
+    A = np.array([[0, 0, 0], [0, 0, 1], [0, 1, 0]])
+    out = R.analyze(A, 0)
+    assert out["step_bound_spectral"] == 0.0
+    assert "no positive gain*dt gives a stable Euler step (a Laplacian mode does not decay)" in out["warnings"]
+    assert not any("stable Euler step" in w for w in R.analyze(from_links(3, [(0, 1), (1, 2)]), 0)["warnings"])

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reformation.config.registry import register
-from reformation.avoidance.base import AvoidanceLaw
+from reformation.avoidance.base import AvoidanceLaw, with_wall_segments
 from reformation.config.validation import number
 
 __all__ = ["PotentialFieldLaw", "repulsive_push", "MIN_DISTANCE", "cap_norm"]
@@ -156,6 +156,11 @@ class PotentialFieldLaw(AvoidanceLaw):
         u = repulsive_push(X, V, perception.known, gain=self.gain, influence_distance=self.influence_distance,
                            velocity_gain=self.velocity_gain).sum(axis=2)
         return cap_norm(u, self.max_speed)
+
+    def push(self, agent_pos, nominal_vel, perception, context=None):
+        """``(u_obs, None)``; against walls, each wall segment's nearest point within the detection
+        radius is an obstacle at rest (:func:`~reformation.avoidance.base.with_wall_segments`)."""
+        return super().push(agent_pos, nominal_vel, with_wall_segments(perception, agent_pos, context), context)
 
     def pair_push(self, agent_pos, nominal_vel, pairs):
         """The push from a :class:`reformation.core.sensing.PairPerception`, known pairs only."""

@@ -34,7 +34,7 @@ import numpy as np
 
 from reformation.core.sensing import PairPerception
 
-__all__ = ["AvoidanceLaw", "LawContext", "dense_perception"]
+__all__ = ["AvoidanceLaw", "LawContext", "dense_perception", "with_wall_segments"]
 
 
 @dataclass(frozen=True)
@@ -54,12 +54,43 @@ class LawContext:
         integrator's velocity, the unicycle's controlled-point velocity at the end of the
         last step); ``None`` for single integrators, whose velocity is what
         they are commanded.
+    walls : reformation.core.walls.Walls, optional
+        The scenario's walls (``None``: none). Every law also perceives each wall's nearest
+        point within the detection radius as an obstacle at rest (the last
+        ``perception.walls`` slots); a law that treats walls by their segments reads them
+        here and drops those slots (``perception.without_walls()``).
+    reactive : ndarray of bool, shape (N,) or (B, N), optional
+        Agents that avoid (``None``: all). The others keep their nominal velocity (the
+        simulator zeroes their push) and ORCA takes all of the responsibility toward them.
     """
 
     dt: float
     agent_radius: float
     detection_radius: float
     velocity: np.ndarray | None = None
+    walls: object = None
+    reactive: np.ndarray | None = None
+
+
+def with_wall_segments(perception, agent_pos, context: "LawContext | None"):
+    """``perception`` with each wall's nearest point replaced by the nearest points of the wall's
+    segments within the detection radius (:func:`reformation.core.walls.segment_perception`), at
+    rest: what a law that works on points (a potential, a barrier) needs to be exact against a
+    wall's every side. Unchanged without walls."""
+    if context is None or context.walls is None or not perception.walls:
+        return perception
+    from reformation.core.sensing import PairPerception, with_wall_pairs, with_walls
+    from reformation.core.walls import segment_pairs, segment_perception
+
+    walls = context.walls
+    if isinstance(perception, PairPerception):           # large swarms: pairs, no (B, N, K) array
+        B, N = agent_pos.shape[:2]
+        point, key, q = segment_pairs(agent_pos.reshape(B * N, 2), walls, context.detection_radius)
+        episode, agent = np.divmod(point, N)
+        return with_wall_pairs(perception.without_walls(), 2 * walls.n_segments + 2 * walls.count, episode, agent,
+                               key, q)
+    position, known = segment_perception(agent_pos, walls, context.detection_radius)
+    return with_walls(perception.without_walls(), position, known)
 
 
 def dense_perception(perception):

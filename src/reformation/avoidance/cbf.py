@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from reformation.config.registry import register
-from reformation.avoidance.base import AvoidanceLaw, dense_perception
+from reformation.avoidance.base import AvoidanceLaw, dense_perception, with_wall_segments
 from reformation.config.validation import number
 
 __all__ = ["BarrierLaw", "cbf_filter", "barrier_constraints", "closest_feasible_qp", "SLACK_WEIGHT", "TOLERANCE"]
@@ -318,7 +318,11 @@ class BarrierLaw(AvoidanceLaw):
                           gamma=self.gamma, max_speed=self.max_speed)
 
     def push(self, agent_pos, nominal_vel, perception, context=None):
-        """``(u_obs, infeasible)``: the filter's push and the agents it could not certify."""
+        """``(u_obs, infeasible)``: the filter's push and the agents it could not certify. Against
+        walls, one barrier per wall segment within the detection radius, ``|p - q|^2 - D_s^2``
+        with ``q`` the segment's nearest point (:func:`~reformation.avoidance.base.with_wall_segments`):
+        the squared distance to a segment has gradient ``2 (p - q)``, so the barrier is exact."""
+        perception = with_wall_segments(perception, agent_pos, context)
         return self.filter(agent_pos, nominal_vel, dense_perception(perception))
 
     def __call__(self, agent_pos, nominal_vel, perception):

@@ -47,7 +47,7 @@ from reformation.core import sizes
 from reformation.avoidance.base import AvoidanceLaw, LawContext, dense_perception
 from reformation.config.validation import number, one_of, optional
 
-__all__ = ["ORCALaw", "orca_lines", "linear_program2", "linear_program3", "solve_orca_lp", "neighbors",
+__all__ = ["ORCALaw", "orca_lines", "wall_lines", "linear_program2", "linear_program3", "solve_orca_lp", "neighbors",
            "orca_velocity", "orca_step"]
 
 # RVO2's RVO_EPSILON (float32, 1e-5), tightened for float64: lines whose directions have a
@@ -237,8 +237,13 @@ def _lp2(px, py, dx, dy, valid, radius, ox, oy, direction_opt=False, packed=Fals
     return rx, ry, fail
 
 
-def _lp3(px, py, dx, dy, valid, begin, radius, rx, ry):
-    """RVO2 ``linearProgram3`` on line-major components; returns ``(x, y)``."""
+def _lp3(px, py, dx, dy, valid, begin, radius, rx, ry, hard=None):
+    """RVO2 ``linearProgram3`` on line-major components; returns ``(x, y)``.
+
+    ``hard`` ``(K, A)``: the lines kept as they are in every projected LP (RVO2's obstacle
+    lines, the first ``numObstLines``: each column's hard lines come first); ``None``: none."""
+    if hard is not None and hard.any():
+        return _lp3_hard(px, py, dx, dy, valid, begin, radius, rx, ry, hard)
     rx, ry = rx.copy(), ry.copy()
     K, A = valid.shape
     distance = np.zeros(A)
@@ -266,6 +271,41 @@ def _lp3(px, py, dx, dy, valid, begin, radius, rx, ry):
     return rx, ry
 
 
+def _lp3_hard(px, py, dx, dy, valid, begin, radius, rx, ry, hard):
+    """:func:`_lp3` with hard lines: the projected LP of line ``i`` holds every hard line, then
+    the lines projected from the soft lines ``j < i`` (RVO2's ``projLines``)."""
+    rx, ry = rx.copy(), ry.copy()
+    K, A = valid.shape
+    distance = np.zeros(A)
+    for i in range(K):
+        need = (i >= begin) & valid[i] & (dx[i] * (py[i] - ry) - dy[i] * (px[i] - rx) > distance)
+        rows = np.flatnonzero(need)
+        if rows.size == 0:
+            continue
+        pix, piy, dix, diy = px[i, rows], py[i, rows], dx[i, rows], dy[i, rows]
+        pjx, pjy, djx, djy = px[:i, rows], py[:i, rows], dx[:i, rows], dy[:i, rows]
+        soft = valid[:i, rows] & ~hard[:i, rows]
+        determinant = dix * djy - diy * djx
+        parallel = np.abs(determinant) <= _EPS
+        same = parallel & (dix * djx + diy * djy > 0)
+        along = (djx * (piy - pjy) - djy * (pix - pjx)) / np.where(parallel, 1.0, determinant)
+        qx = np.where(parallel, 0.5 * (pix + pjx), pix + along * dix)
+        qy = np.where(parallel, 0.5 * (piy + pjy), piy + along * diy)
+        ex, ey = djx - dix, djy - diy
+        e_len = np.hypot(ex, ey)
+        e_len = np.where(e_len > 0, e_len, 1.0)
+        lx = np.concatenate([px[:, rows], qx])
+        ly = np.concatenate([py[:, rows], qy])
+        ldx = np.concatenate([dx[:, rows], ex / e_len])
+        ldy = np.concatenate([dy[:, rows], ey / e_len])
+        lv = np.concatenate([valid[:, rows] & hard[:, rows], soft & ~same])
+        x, y, fail = _lp2(lx, ly, ldx, ldy, lv, radius, -diy, dix, direction_opt=True)
+        take = fail >= lv.shape[0]                    # RVO2 keeps the last result where this LP fails
+        rx[rows[take]], ry[rows[take]] = x[take], y[take]
+        distance[rows] = dix * (piy - ry[rows]) - diy * (pix - rx[rows])
+    return rx, ry
+
+
 def _pack(valid, *arrays):
     """Each column's valid lines moved to the front (order kept), the all-invalid tail cut."""
     K, A = valid.shape
@@ -287,16 +327,228 @@ def _pack(valid, *arrays):
     return out_valid, out
 
 
-def _solve(px, py, dx, dy, valid, radius, ox, oy):
-    """LP2, then LP3 where LP2 failed; line-major. Returns ``(x, y, infeasible)``."""
-    valid, (px, py, dx, dy) = _pack(valid, px, py, dx, dy)
+def _solve(px, py, dx, dy, valid, radius, ox, oy, hard=None):
+    """LP2, then LP3 where LP2 failed; line-major. Returns ``(x, y, infeasible)``. ``hard``
+    ``(K, A)``: lines that stay hard in LP3 (RVO2's obstacle lines; they come first)."""
+    if hard is None:
+        valid, (px, py, dx, dy) = _pack(valid, px, py, dx, dy)
+    else:
+        valid, (px, py, dx, dy, h) = _pack(valid, px, py, dx, dy, hard.astype(float))
+        hard = h > 0
     K = valid.shape[0]
     rx, ry, fail = _lp2(px, py, dx, dy, valid, radius, ox, oy, packed=True)
     bad = np.flatnonzero(fail < K)
     if bad.size:
         rx[bad], ry[bad] = _lp3(px[:, bad], py[:, bad], dx[:, bad], dy[:, bad], valid[:, bad], fail[bad],
-                                radius, rx[bad], ry[bad])
+                                radius, rx[bad], ry[bad], None if hard is None else hard[:, bad])
     return rx, ry, fail < K
+
+
+# --- walls: RVO2's obstacle lines (Agent::computeNewVelocity, the obstacle part) ---------------
+
+# RVO2's RVO_EPSILON: an obstacle whose velocity obstacle the lines so far already cover is skipped.
+_COVERED_EPS = 1e-5
+
+
+def _walls_in_sight(perception):
+    """``(B, N)``: the agents that perceive a wall (its slot known), dense or pairs."""
+    from reformation.core.sensing import PairPerception
+
+    if isinstance(perception, PairPerception):
+        B, N, MW = perception.shape
+        wall = perception.obstacle >= MW - perception.walls
+        return (np.bincount(perception.flat_agent[wall], minlength=B * N) > 0).reshape(B, N)
+    return perception.known[:, :, -perception.walls:].any(axis=2)
+
+
+def wall_lines(positions, velocities, walls, *, radius, time_horizon, range_=None):
+    """RVO2's obstacle ORCA lines of every agent against the walls: line-major ``(px, py, dx,
+    dy, valid)`` each ``(J, A)`` (``J`` the most obstacle edges any agent has in range),
+    in RVO2's order (nearest edge first).
+
+    The walls are RVO2 obstacles (:meth:`reformation.core.walls.Walls.rvo`): a polygon
+    counter-clockwise, a polyline as the thin polygon along it and back, a closed ring both
+    ways (an obstacle from outside, a boundary from inside); a wall's half-thickness ``h``
+    is added to the agent's radius (the disc against the thick wall is the disc of radius
+    ``r + h`` against its centreline). An agent's obstacle neighbours are the edges it sees
+    from their right side within ``time_horizon * v_max + r + h`` (``range_``, RVO2's
+    ``computeNeighbors``; default ``time_horizon``... the caller gives it), nearest first
+    (equal distances: in edge order, where RVO2's obstacle tree order may differ). Each line
+    then as ``Agent::computeNewVelocity``: skipped when already covered, the collision cases,
+    the legs (foreign legs, non-convex vertices), the cut-off circles and line.
+
+    Parameters
+    ----------
+    positions, velocities : ndarray, shape (A, 2)
+        Agents, m; their current velocities, m/s.
+    walls : reformation.core.walls.Walls
+    radius : float
+        The agents' radius ``r``, m.
+    time_horizon : float
+        ``tau_obst``, s.
+    range_ : float
+        ``tau_obst v_max + r``, m: RVO2's obstacle neighbour range (``h`` is added per wall).
+    """
+    A = len(positions)
+    rvo = walls.rvo
+    V = len(rvo.point)
+    if A == 0 or V == 0:
+        z = np.zeros((0, A))
+        return z, z, z, z, np.zeros((0, A), bool)
+    p1, p2 = rvo.point, rvo.point[rvo.next]
+    r_e = radius + rvo.half                                       # (V,) per edge
+    reach = (range_ if range_ is not None else np.inf) + rvo.half
+    # neighbours: edges seen from their right side within range (dense over edges)
+    rel1 = p1[None] - positions[:, None]                          # (A, V, 2)
+    e = p2 - p1
+    left = e[None, :, 0] * (positions[:, None, 1] - p1[None, :, 1]) - e[None, :, 1] * (positions[:, None, 0] - p1[None, :, 0])
+    t = np.clip(-(rel1[..., 0] * e[None, :, 0] + rel1[..., 1] * e[None, :, 1]) / (e[:, 0] ** 2 + e[:, 1] ** 2)[None],
+                0.0, 1.0)
+    off = -rel1 - t[..., None] * e[None]
+    dist_sq = off[..., 0] ** 2 + off[..., 1] ** 2                  # distSqPointLineSegment
+    seen = (left < 0) & (dist_sq < (reach * reach)[None])
+    counts = seen.sum(axis=1)
+    J = int(counts.max()) if A else 0
+    out = [np.zeros((J, A)) for _ in range(4)]
+    valid = np.zeros((J, A), bool)
+    if J == 0:
+        return (*out, valid)
+    key = np.where(seen, dist_sq, np.inf)
+    order = np.lexsort((np.broadcast_to(np.arange(V), (A, V)), key), axis=1)[:, :J]     # nearest first, then edge order
+    has = np.take_along_axis(seen, order, axis=1)                  # (A, J)
+    lpx, lpy, ldx, ldy = out
+    n_lines = np.zeros(A, np.intp)
+    rows_all = np.arange(A)
+    for j in range(J):
+        rows = rows_all[has[:, j]]
+        if not rows.size:
+            continue
+        edge = order[rows, j]
+        _rvo_obstacle_line(j, rows, edge, positions[rows], velocities[rows], rvo, r_e[edge], 1.0 / time_horizon,
+                           lpx, lpy, ldx, ldy, valid, n_lines)
+    # the lines of each agent are in the order they were made: pack them to the front
+    return lpx, lpy, ldx, ldy, valid
+
+
+def _rvo_obstacle_line(j, rows, edge, pos, vel, rvo, r, inv_tau, lpx, lpy, ldx, ldy, valid, n_lines):
+    """The obstacle line of each agent ``rows`` against its ``j``-th edge (RVO2, line by line),
+    written at slot ``n_lines[row]`` (which then advances) where a line is made."""
+    i1 = edge
+    i2 = rvo.next[edge]
+    P1, P2 = rvo.point[i1], rvo.point[i2]
+    rel1, rel2 = P1 - pos, P2 - pos
+    R = len(rows)
+    # already covered by the lines made so far?
+    covered = np.zeros(R, bool)
+    k = n_lines[rows]
+    for m in range(int(k.max()) if R else 0):
+        have = m < k
+        px, py, dx, dy = lpx[m, rows], lpy[m, rows], ldx[m, rows], ldy[m, rows]
+        d1 = (inv_tau * rel1[:, 0] - px) * dy - (inv_tau * rel1[:, 1] - py) * dx - inv_tau * r
+        d2 = (inv_tau * rel2[:, 0] - px) * dy - (inv_tau * rel2[:, 1] - py) * dx - inv_tau * r
+        covered |= have & (d1 >= -_COVERED_EPS) & (d2 >= -_COVERED_EPS)
+    dist_sq1 = (rel1 ** 2).sum(axis=1)
+    dist_sq2 = (rel2 ** 2).sum(axis=1)
+    r_sq = r * r
+    ov = P2 - P1
+    s = (-(rel1 * ov).sum(axis=1)) / (ov ** 2).sum(axis=1)
+    line_off = -rel1 - s[:, None] * ov
+    dist_sq_line = (line_off ** 2).sum(axis=1)
+    convex1, convex2 = rvo.convex[i1], rvo.convex[i2]
+    unit1, unit2 = rvo.unit[i1], rvo.unit[i2]
+    point = np.zeros((R, 2))
+    direction = np.zeros((R, 2))
+    make = np.zeros(R, bool)
+    done = covered.copy()
+
+    def emit(mask, pt, dr):
+        nonlocal make
+        point[mask] = pt[mask] if np.ndim(pt) == 2 else pt
+        direction[mask] = dr[mask]
+        make |= mask
+
+    def normalize(v):
+        return v / np.hypot(v[:, 0], v[:, 1])[:, None]
+
+    # collisions
+    c_left = ~done & (s < 0) & (dist_sq1 <= r_sq)
+    emit(c_left & convex1, np.zeros((R, 2)), normalize(np.stack([-rel1[:, 1], rel1[:, 0]], axis=1)))
+    done |= c_left
+    c_right = ~done & (s > 1) & (dist_sq2 <= r_sq)
+    det2 = rel2[:, 0] * unit2[:, 1] - rel2[:, 1] * unit2[:, 0]
+    emit(c_right & convex2 & (det2 >= 0), np.zeros((R, 2)), normalize(np.stack([-rel2[:, 1], rel2[:, 0]], axis=1)))
+    done |= c_right
+    c_seg = ~done & (s >= 0) & (s < 1) & (dist_sq_line <= r_sq)
+    emit(c_seg, np.zeros((R, 2)), -unit1)
+    done |= c_seg
+    # legs
+    oblique_left = ~done & (s < 0) & (dist_sq_line <= r_sq)
+    oblique_right = ~done & ~oblique_left & (s > 1) & (dist_sq_line <= r_sq)
+    done |= (oblique_left & ~convex1) | (oblique_right & ~convex2)             # ignore the obstacle
+    same = oblique_left | oblique_right                                          # obstacle1 == obstacle2
+    # obstacle1, obstacle2 after the oblique cases
+    o1 = np.where(oblique_right, i2, i1)
+    o2 = np.where(oblique_left, i1, i2)
+    Q1, Q2 = rvo.point[o1], rvo.point[o2]
+    q1, q2 = Q1 - pos, Q2 - pos
+    cv1, cv2 = rvo.convex[o1], rvo.convex[o2]
+    u1, u2 = rvo.unit[o1], rvo.unit[o2]
+    dq1 = (q1 ** 2).sum(axis=1)
+    dq2 = (q2 ** 2).sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        leg1 = np.sqrt(np.maximum(dq1 - r_sq, 0.0))
+        leg2 = np.sqrt(np.maximum(dq2 - r_sq, 0.0))
+        left_of_1 = np.stack([q1[:, 0] * leg1 - q1[:, 1] * r, q1[:, 0] * r + q1[:, 1] * leg1], axis=1) / dq1[:, None]
+        right_of_1 = np.stack([q1[:, 0] * leg1 + q1[:, 1] * r, -q1[:, 0] * r + q1[:, 1] * leg1], axis=1) / dq1[:, None]
+        right_of_2 = np.stack([q2[:, 0] * leg2 + q2[:, 1] * r, -q2[:, 0] * r + q2[:, 1] * leg2], axis=1) / dq2[:, None]
+    # oblique left: both legs from vertex 1 (= o1 = o2); oblique right: both from vertex 2 (= o1 = o2)
+    left_leg = np.where(same[:, None], left_of_1, np.where(cv1[:, None], left_of_1, -u1))
+    right_leg = np.where(same[:, None], right_of_1, np.where(cv2[:, None], right_of_2, u1))
+    # legs pointing into the neighbouring edge (convex vertex): its cut-off line instead
+    prev_unit = rvo.unit[rvo.prev[o1]]
+    left_foreign = cv1 & ((left_leg[:, 0] * -prev_unit[:, 1] - left_leg[:, 1] * -prev_unit[:, 0]) >= 0)
+    left_leg = np.where(left_foreign[:, None], -prev_unit, left_leg)
+    right_foreign = cv2 & ((right_leg[:, 0] * u2[:, 1] - right_leg[:, 1] * u2[:, 0]) <= 0)
+    right_leg = np.where(right_foreign[:, None], u2, right_leg)
+    rr = (r * inv_tau)[:, None]
+    left_cut = inv_tau * q1
+    right_cut = inv_tau * q2
+    cut_vec = right_cut - left_cut
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(same, 0.5, ((vel - left_cut) * cut_vec).sum(axis=1) / (cut_vec ** 2).sum(axis=1))
+    t_left = ((vel - left_cut) * left_leg).sum(axis=1)
+    t_right = ((vel - right_cut) * right_leg).sum(axis=1)
+    live = ~done
+    on_left = live & (((t < 0) & (t_left < 0)) | (same & (t_left < 0) & (t_right < 0)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit_w = normalize(vel - left_cut)
+        emit(on_left, left_cut + rr * unit_w, np.stack([unit_w[:, 1], -unit_w[:, 0]], axis=1))
+        live &= ~on_left
+        on_right = live & (t > 1) & (t_right < 0)
+        unit_w = normalize(vel - right_cut)
+        emit(on_right, right_cut + rr * unit_w, np.stack([unit_w[:, 1], -unit_w[:, 0]], axis=1))
+    live &= ~on_right
+    inf = np.inf
+    d_cut = np.where((t < 0) | (t > 1) | same, inf, ((vel - (left_cut + t[:, None] * cut_vec)) ** 2).sum(axis=1))
+    d_left = np.where(t_left < 0, inf, ((vel - (left_cut + t_left[:, None] * left_leg)) ** 2).sum(axis=1))
+    d_right = np.where(t_right < 0, inf, ((vel - (right_cut + t_right[:, None] * right_leg)) ** 2).sum(axis=1))
+    on_cut = live & (d_cut <= d_left) & (d_cut <= d_right)
+    cut_dir = -u1
+    emit(on_cut, left_cut + rr * np.stack([-cut_dir[:, 1], cut_dir[:, 0]], axis=1), cut_dir)
+    live &= ~on_cut
+    on_left_leg = live & (d_left <= d_right)
+    emit(on_left_leg & ~left_foreign, left_cut + rr * np.stack([-left_leg[:, 1], left_leg[:, 0]], axis=1),
+         left_leg)
+    on_right_leg = live & ~on_left_leg
+    rdir = -right_leg
+    emit(on_right_leg & ~right_foreign, right_cut + rr * np.stack([-rdir[:, 1], rdir[:, 0]], axis=1), rdir)
+    # write the lines made
+    w = rows[make]
+    slot = n_lines[w]
+    lpx[slot, w], lpy[slot, w] = point[make, 0], point[make, 1]
+    ldx[slot, w], ldy[slot, w] = direction[make, 0], direction[make, 1]
+    valid[slot, w] = True
+    n_lines[w] += 1
 
 
 def _line_major(point, direction, valid):
@@ -655,9 +907,10 @@ def _as_batch(positions, velocities, pref_velocities):
 
 
 def orca_velocity(positions, velocities, pref_velocities, *, radius, max_speed, neighbor_distance, max_neighbors,
-                  time_horizon, time_step, neighbor_method="auto"):
-    """RVO2's ``computeNeighbors`` and ``computeNewVelocity`` for every agent at once (no
-    obstacles, every agent reacting, responsibility 1/2).
+                  time_horizon, time_step, neighbor_method="auto", reactive=None, walls=None,
+                  obstacle_time_horizon=None):
+    """RVO2's ``computeNeighbors`` and ``computeNewVelocity`` for every agent at once
+    (responsibility 1/2 between reacting agents).
 
     Parameters
     ----------
@@ -669,6 +922,14 @@ def orca_velocity(positions, velocities, pref_velocities, *, radius, max_speed, 
         As :class:`ORCALaw` (``radius`` of every agent, m).
     neighbor_method : {"auto", "dense", "kdtree"}
         See :func:`neighbors`.
+    reactive : ndarray of bool, shape (B, N) or (N,), optional
+        Agents that react (default: all). A non-reacting agent keeps its preferred velocity
+        (a scripted agent, an obstacle that is an agent) and the others take all of the
+        responsibility toward it (lines with responsibility 1, not 1/2).
+    walls : reformation.core.walls.Walls, optional
+        Static obstacles: RVO2's obstacle lines against the walls' segments
+        (:func:`wall_lines`), before the agents' lines, with ``obstacle_time_horizon``
+        (default: ``time_horizon``).
 
     Returns
     -------
@@ -681,17 +942,36 @@ def orca_velocity(positions, velocities, pref_velocities, *, radius, max_speed, 
     B, N, _ = pos.shape
     idx, present = _neighbor_lists(pos, neighbor_distance=neighbor_distance, max_neighbors=max_neighbors,
                                    method=neighbor_method)
-    px, py, dx, dy, valid = _agent_block(pos, vel, idx, present, 0.5, 2.0 * radius, time_horizon, time_step,
+    share = 0.5
+    react = None
+    if reactive is not None:
+        react = np.broadcast_to(np.asarray(reactive, bool), (B, N))
+        other = np.take_along_axis(np.broadcast_to(react[:, None, :], (B, N, N)), idx, axis=2)
+        share = np.where(other, 0.5, 1.0)
+    px, py, dx, dy, valid = _agent_block(pos, vel, idx, present, share, 2.0 * radius, time_horizon, time_step,
                                          pad=False)
-    x, y, bad = _solve(px, py, dx, dy, valid, max_speed, pref[..., 0].reshape(-1), pref[..., 1].reshape(-1))
+    if walls is not None and walls.count:
+        tau = time_horizon if obstacle_time_horizon is None else obstacle_time_horizon
+        w = wall_lines(pos.reshape(-1, 2), vel.reshape(-1, 2), walls, radius=radius, time_horizon=tau,
+                       range_=tau * max_speed + radius)
+        px, py, dx, dy = (np.concatenate([a, b]) for a, b in zip(w[:4], (px, py, dx, dy)))
+        hard = np.concatenate([w[4], np.zeros(valid.shape, bool)])
+        valid = np.concatenate([w[4], valid])
+    else:
+        hard = None
+    x, y, bad = _solve(px, py, dx, dy, valid, max_speed, pref[..., 0].reshape(-1), pref[..., 1].reshape(-1),
+                       hard=hard)
     v = np.stack([x, y], axis=-1).reshape(B, N, 2)
     bad = bad.reshape(B, N)
+    if react is not None:
+        v = np.where(react[..., None], v, pref)
+        bad = bad & react
     return (v[0], bad[0]) if single else (v, bad)
 
 
 def orca_step(positions, velocities, pref_velocities, *, time_step, **params):
-    """RVO2's ``doStep`` without obstacles: the new velocities (:func:`orca_velocity`), then
-    ``position += velocity * time_step``.
+    """RVO2's ``doStep``: the new velocities (:func:`orca_velocity`, walls as its obstacles),
+    then ``position += velocity * time_step``.
 
     Returns ``(positions, velocities, infeasible)``, shapes as :func:`orca_velocity`."""
     v, bad = orca_velocity(positions, velocities, pref_velocities, time_step=time_step, **params)
@@ -810,14 +1090,26 @@ class ORCALaw(AvoidanceLaw):
         time_step = self.time_step if self.time_step is not None else (context.dt if context else 0.05)
         return radius, time_step
 
-    def _blocks(self, agent_pos, nominal_vel, perception, pad, context=None):
-        """Line-major ``(px, py, dx, dy, valid)`` each ``(K, B*N)``, and ``active (B, N)``."""
+    def _blocks(self, agent_pos, nominal_vel, perception, pad, context=None, walls_seen=None):
+        """Line-major ``(px, py, dx, dy, valid)`` each ``(K, B*N)``, ``active (B, N)`` and ``hard``
+        ``(K, B*N)`` (the wall lines, first: hard in the 3-D LP, as RVO2's obstacle lines) or None."""
         radius, time_step = self.resolved(context)
         current = nominal_vel if context is None or context.velocity is None else context.velocity
+        walls = None if context is None else context.walls
+        if walls is not None and walls.count and perception.walls:
+            walls_seen = perception.known[:, :, -perception.walls:].any(axis=2)
+            perception = perception.without_walls()       # walls by their segments, not their nearest points
         known = perception.known
         B, N, M = known.shape
         A = B * N
-        active = known.any(axis=2) if self.activation == "obstacle" else np.ones((B, N), bool)
+        if self.activation == "always":
+            active = np.ones((B, N), bool)
+        else:                                             # a wall in sight counts as an obstacle known
+            active = known.any(axis=2) if walls_seen is None else known.any(axis=2) | walls_seen
+        reactive = None if context is None or context.reactive is None else \
+            np.broadcast_to(np.asarray(context.reactive, bool), (B, N))
+        if reactive is not None:
+            active = active & reactive                   # a non-reacting agent keeps its nominal velocity
         line_major = lambda a: a.reshape(A, M).T  # noqa: E731  (B, N, M) -> (M, A)
         vx, vy = current[..., 0], current[..., 1]
         rel = perception.position - agent_pos[:, :, None]
@@ -827,51 +1119,70 @@ class ORCALaw(AvoidanceLaw):
                         radius + self.obstacle_radius, self.obstacle_time_horizon, time_step, 1.0)
         find = neighbors if pad else _neighbor_lists
         idx, present = find(agent_pos, neighbor_distance=self.neighbor_distance, max_neighbors=self.max_neighbors)
-        if self.activation == "always":
+        if self.activation == "always" and reactive is None:
             share = 0.5
         else:
-            other_active = np.take_along_axis(active[:, None, :], idx, axis=2) if idx.shape[2] else present
+            # half toward a neighbour that solves ORCA too, all of it toward one that does not
+            # (activation "obstacle" and no obstacle in sight, or not reacting: non-reciprocal)
+            other_active = np.take_along_axis(np.broadcast_to(active[:, None, :], (B, N, N)), idx, axis=2) \
+                if idx.shape[2] else present
             share = np.where(other_active, 0.5, 1.0)
         agents = _agent_block(agent_pos, current, idx, present, share, 2 * radius, self.time_horizon,
                               time_step, pad)
         px, py, dx, dy = (np.concatenate([o, a]) for o, a in zip(obs[:4], agents[:4]))
         obs_valid = line_major(known) if obs[4] is None else obs[4] & line_major(known)
         valid = np.concatenate([obs_valid, agents[4]]) & active.reshape(A)
-        return px, py, dx, dy, valid, active
+        hard = None
+        if walls is not None and walls.count:
+            w = wall_lines(agent_pos.reshape(A, 2), current.reshape(A, 2), walls, radius=radius,
+                           time_horizon=self.obstacle_time_horizon,
+                           range_=self.obstacle_time_horizon * self.max_speed + radius)
+            px, py, dx, dy = (np.concatenate([a, b]) for a, b in zip(w[:4], (px, py, dx, dy)))
+            wall_valid = w[4] & active.reshape(A)
+            hard = np.concatenate([wall_valid, np.zeros(valid.shape, bool)])
+            valid = np.concatenate([wall_valid, valid])
+        return px, py, dx, dy, valid, active, hard
 
     def lines(self, agent_pos, nominal_vel, perception, context=None):
         """The ORCA lines of every agent: ``(point, direction (B, N, K, 2), valid (B, N, K),
-        active (B, N))`` with ``K = M + min(max_neighbors, N - 1)``; obstacles first
-        (perception order), then neighbours, nearest first. Where ``valid`` is False the slot
-        holds no line (its numbers mean nothing)."""
-        B, N, M = perception.known.shape
-        px, py, dx, dy, valid, active = self._blocks(agent_pos, nominal_vel, perception, pad=True, context=context)
+        active (B, N))`` with ``K = J + M + min(max_neighbors, N - 1)``: the walls' obstacle
+        lines first (``J`` of them where ``context.walls`` has walls; :func:`wall_lines`), then
+        the obstacles (perception order), then neighbours, nearest first. Where ``valid`` is
+        False the slot holds no line (its numbers mean nothing)."""
+        B, N = perception.known.shape[:2]
+        px, py, dx, dy, valid, active, _ = self._blocks(agent_pos, nominal_vel, perception, pad=True, context=context)
         K = valid.shape[0]
         point = np.stack([px.T, py.T], axis=-1).reshape(B, N, K, 2)
         direction = np.stack([dx.T, dy.T], axis=-1).reshape(B, N, K, 2)
         return point, direction, valid.T.reshape(B, N, K), active
 
-    def velocity(self, agent_pos, nominal_vel, perception, context=None):
+    def velocity(self, agent_pos, nominal_vel, perception, context=None, walls_seen=None):
         """New velocities ``(B, N, 2)`` of the active agents (nominal elsewhere) and the mask
         ``(B, N)`` of agents whose half-planes did not meet inside the speed disc (3-D LP)."""
         B, N, _ = agent_pos.shape
-        px, py, dx, dy, valid, active = self._blocks(agent_pos, nominal_vel, perception, pad=False, context=context)
+        px, py, dx, dy, valid, active, hard = self._blocks(agent_pos, nominal_vel, perception, pad=False,
+                                                           context=context, walls_seen=walls_seen)
         out = nominal_vel.reshape(-1, 2).copy()
         infeasible = np.zeros(B * N, bool)
         rows = np.flatnonzero(active.reshape(-1))
         if rows.size == B * N:
-            x, y, infeasible = _solve(px, py, dx, dy, valid, self.max_speed, out[:, 0].copy(), out[:, 1].copy())
+            x, y, infeasible = _solve(px, py, dx, dy, valid, self.max_speed, out[:, 0].copy(), out[:, 1].copy(),
+                                      hard=hard)
             out[:, 0], out[:, 1] = x, y
         elif rows.size:
             x, y, bad = _solve(px[:, rows], py[:, rows], dx[:, rows], dy[:, rows], valid[:, rows], self.max_speed,
-                               out[rows, 0], out[rows, 1])
+                               out[rows, 0], out[rows, 1], hard=None if hard is None else hard[:, rows])
             out[rows, 0], out[rows, 1] = x, y
             infeasible[rows] = bad
         return out.reshape(B, N, 2), infeasible.reshape(B, N)
 
     def push(self, agent_pos, nominal_vel, perception, context=None):
         """``(u_obs, infeasible)``: the push and the agents that fell back to the 3-D LP."""
-        v, infeasible = self.velocity(agent_pos, nominal_vel, dense_perception(perception), context)
+        seen = None
+        if context is not None and context.walls is not None and perception.walls:
+            seen = _walls_in_sight(perception)             # (activation "obstacle": a wall in sight counts)
+            perception = perception.without_walls()        # the walls by their segments (wall_lines)
+        v, infeasible = self.velocity(agent_pos, nominal_vel, dense_perception(perception), context, walls_seen=seen)
         return v - nominal_vel, infeasible
 
     def __call__(self, agent_pos, nominal_vel, perception):

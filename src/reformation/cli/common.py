@@ -182,8 +182,12 @@ def summary(name: str, m: dict, *, tolerated: str | None = None) -> str:
         ("final formation error [m]", _fmt(m["final_formation_error"], "{:.3g}")),
         ("formation restored", "yes" if m["formation_restored"] else "no"),
         ("recovery time [s]", _fmt(m["recovery_time"], "{:.2f}")),
+        ("deadlocked agents", _fmt(m.get("deadlocked_agents"))),
         ("steps (dt)", f"{m['steps']} ({m['dt']:g} s)"),
     ]
+    if m.get("min_wall_clearance") is not None:         # a run with walls
+        rows.insert(3, ("min wall clearance [m] / wall collisions",
+                        f"{_fmt(m.get('min_wall_clearance'))} / {_fmt(m.get('wall_collisions'))}"))
     width = max(len(k) for k, _ in rows)
     return "\n".join([f"== {name} =="] + [f"  {k:<{width}}  {v}" for k, v in rows])
 

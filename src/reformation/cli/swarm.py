@@ -34,6 +34,9 @@ _AGGREGATE = (
     ("max arcs down at once", ("max_simultaneous_outage",)),
     ("links down at end", ("links_down_at_end",)),
     ("extra links", ("extra_links",)),
+    ("min wall clearance [m]", ("min_wall_clearance",)),
+    ("wall collisions", ("wall_collisions",)),
+    ("deadlocked agents", ("deadlocked_agents",)),
     ("final formation error [m]", ("final_formation_error",)),
     ("recovery time [s]", ("recovery_time",)),
 )

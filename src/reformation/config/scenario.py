@@ -50,6 +50,7 @@ from reformation.core.sizes import DENSE_CHECK_MAX_AGENTS  # re-exported: older 
 from reformation.config.registry import DYNAMICS, LAWS, law_class, make_law, switch_law
 from reformation.config.validation import (
     InputError,
+    is_number,
     boolean,
     build,
     check,
@@ -70,7 +71,7 @@ from reformation.config.validation import (
 
 __all__ = [
     "Scenario", "SimulationConfig", "AgentsConfig", "FormationConfig", "LeaderConfig",
-    "SensingConfig", "AvoidanceConfig", "TopologyConfig", "ObstacleConfig", "MetricsConfig",
+    "SensingConfig", "AvoidanceConfig", "TopologyConfig", "ObstacleConfig", "MetricsConfig", "WallConfig",
     "builtin_names", "load_scenario", "parse_scenario", "scenario_to_dict", "dumps",
     "apply_overrides", "with_overrides", "parse_assignments", "validate", "PRESETS", "DENSE_CHECK_MAX_AGENTS",
 ]
@@ -231,6 +232,22 @@ def _arcs(field_name, value):
     return readonly(arr)
 
 
+@described("[integer, ...]", "agent numbers from 1, each once")
+def _agent_numbers(field_name, value):
+    """A list of agent numbers (from 1), each once; held as a read-only int64 array, 1-based."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)) or not all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+        raise InputError(f"{field_name} must be a list of agent numbers (from 1); got {value!r}")
+    bad = [v for v in value if v < 1]
+    if bad:
+        raise InputError(f"{field_name} entries must be agent numbers >= 1 (numbered from 1); got {bad[0]}")
+    if len(set(value)) != len(value):
+        dup = next(v for v in value if value.count(v) > 1)
+        raise InputError(f"{field_name} must list each agent once; got {dup} more than once")
+    return readonly(np.asarray(sorted(value), np.int64).reshape(-1))
+
+
 #: Named sets of [agents] fields; the fields a file gives override its preset's.
 #: gritsbot: Robotarium's GRITSbot (rps/robotarium_abc.py): max linear velocity 0.2 m/s, max
 #: angular velocity 2 (r / d) (0.2 / r) = 3.636 rad/s with wheel radius r = 0.016 m and
@@ -285,6 +302,12 @@ class AgentsConfig(_ArrayFields):
                             "named set of dynamics fields; gritsbot: Robotarium's GRITSbot, max_speed 0.2 m/s, "
                             "max_turn_rate 3.636 rad/s, projection_distance 0.05 m; the fields given override it",
                             unit="")
+
+    non_reactive: np.ndarray = _fa((0,), np.int64, _agent_numbers,
+                                   "agents that do not avoid: they keep their nominal velocity (no push), and ORCA "
+                                   "takes all of the responsibility toward them (non-reciprocal), as toward an "
+                                   "agent that has stopped moving (failures)", unit="",
+                                   constraint="agent numbers from 1, each once, <= the number of agents")
 
     def __post_init__(self):
         self._hold_arrays("agents")
@@ -442,13 +465,30 @@ class TopologyConfig:
                     "whitelist: only arcs of A, eq. (11); open: any agent within R_c (insecure)", unit="", eq="(11)")
 
 
-_OBSTACLE_MOTION = one_of("static", "linear", "circular", "waypoints", aliases={"stationary": "static"})
+_OBSTACLE_MOTION = one_of("static", "linear", "circular", "waypoints", "patrol", "loop", "profile", "random_walk",
+                          aliases={"stationary": "static"})
+_MOVING_MOTIONS = ("linear", "circular", "waypoints", "patrol", "loop", "profile", "random_walk")
+_PATH_MOTIONS = ("waypoints", "patrol", "loop")
 
 
 def _canonical_motion(obj, rule) -> None:
     """``motion`` given as an alias (``stationary`` for ``static``): the canonical word."""
     if isinstance(obj.motion, str) and obj.motion in rule.aliases:
         object.__setattr__(obj, "motion", rule.aliases[obj.motion])
+
+
+@described("[float, ...]", "at least 1, each > 0")
+def _durations(field_name, value):
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)) or not value:
+        raise InputError(f"{field_name} must be a list of at least 1 duration > 0 (s); got {value!r}")
+    out = []
+    for v in value:
+        if not is_number(v) or v <= 0:
+            raise InputError(f"{field_name} entries must be finite durations > 0 (s); got {v!r}")
+        out.append(float(v))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -459,9 +499,13 @@ class ObstacleConfig:
     motion: str = _f("static", _OBSTACLE_MOTION,
                      "static (or stationary): at position; linear: from position at velocity from start_time; "
                      "circular: on the circle of radius about center; waypoints: from position along the "
-                     "waypoints at speed from start_time, looping if loop", unit="")
-    position: tuple = _f((0.0, 0.0), vector2, "position at t = 0 (waypoints: the start), m",
-                         motions=("static", "linear", "waypoints"))
+                     "waypoints at speed from start_time, looping if loop; patrol: from position along the "
+                     "waypoints and back, again and again; loop: from position along the waypoints and back to "
+                     "position, again and again; profile: from position at velocities[j] for durations[j] each, "
+                     "then at rest (again from where it ended if loop); random_walk: from position at speed in a "
+                     "direction drawn anew every period, from seed (docs/walls.md)", unit="")
+    position: tuple = _f((0.0, 0.0), vector2, "position at t = 0 (waypoints, patrol, loop, profile, random_walk: "
+                         "the start), m", motions=("static", "linear", *_PATH_MOTIONS, "profile", "random_walk"))
     velocity: tuple | None = _f(None, optional(vector2), "constant velocity from start_time; [0, 0] is allowed "
                                 "and stands still, as static", unit="m/s", motions=("linear",),
                                 required_for=("linear",))
@@ -472,13 +516,25 @@ class ObstacleConfig:
                                  motions=("circular",))
     phase: float = _f(0.0, number(), "angle on the circle at t = 0, rad", motions=("circular",))
     waypoints: tuple | None = _f(None, optional(points()), "the points visited after position", unit="m",
-                                 motions=("waypoints",), required_for=("waypoints",))
-    speed: float = _f(0.0, _NONNEG, "speed along the waypoints, m/s", motions=("waypoints",),
-                      required_for=("waypoints",), constraint="> 0")
-    loop: bool = _f(False, boolean, "after the last waypoint, go back to position and round again",
-                    motions=("waypoints",))
+                                 motions=_PATH_MOTIONS, required_for=_PATH_MOTIONS)
+    speed: float = _f(0.0, _NONNEG, "speed along the waypoints (random_walk: its speed), m/s",
+                      motions=(*_PATH_MOTIONS, "random_walk"), required_for=(*_PATH_MOTIONS, "random_walk"),
+                      constraint="> 0")
+    loop: bool = _f(False, boolean, "waypoints: after the last waypoint, go back to position and round again; "
+                    "profile: after the last piece, the profile again from where it ended",
+                    motions=("waypoints", "profile"))
+    velocities: tuple | None = _f(None, optional(points()), "profile: the velocity of each piece, [vx, vy]",
+                                  unit="m/s", motions=("profile",), required_for=("profile",),
+                                  constraint="at least 1, finite, one per duration")
+    durations: tuple | None = _f(None, optional(_durations), "profile: how long each piece lasts", unit="s",
+                                 motions=("profile",), required_for=("profile",))
+    period: float = _f(1.0, _POS, "random_walk: a new direction every period, s", motions=("random_walk",))
+    seed: int = _f(0, number(ge=0, integer=True), "random_walk: the seed of its directions (the same walk in "
+                   "every run and episode)", motions=("random_walk",))
     start_time: float = _f(0.0, _NONNEG, "when it starts moving (at rest before), s",
-                           motions=("linear", "waypoints"))
+                           motions=("linear", *_PATH_MOTIONS, "profile", "random_walk"))
+    bounce: bool = _f(False, boolean, "reflect off the walls' surfaces ([[walls]]): its motion goes on mirrored "
+                      "(its centre bounces; it must start outside every wall)", motions=_MOVING_MOTIONS)
     collision_radius: float = _f(0.2, _NONNEG, "agent-obstacle distance counted as a collision (reported, "
                                                "not prevented), m")
 
@@ -486,13 +542,26 @@ class ObstacleConfig:
         _canonical_motion(self, _OBSTACLE_MOTION)
 
     def track(self) -> dict:
-        kind = {"static": "static", "linear": "linear", "circular": "circular", "waypoints": "polyline"}[self.motion]
-        return {
-            "kind": kind, "origin": self.position, "velocity": self.velocity or (0.0, 0.0), "center": self.center,
-            "radius": self.radius or 0.0, "omega": self.angular_velocity, "phase": self.phase,
-            "waypoints": (self.position,) + tuple(self.waypoints or ()), "speed": self.speed,
-            "loop": self.loop, "start_time": self.start_time,
-        }
+        """The track dict of :func:`reformation.core.tracks.make_tracks`."""
+        base = {"origin": self.position, "start_time": self.start_time, "bounce": self.bounce}
+        motion = self.motion
+        if motion == "static":
+            return {"kind": "static", "origin": self.position}
+        if motion == "linear":
+            return {**base, "kind": "linear", "velocity": self.velocity or (0.0, 0.0)}
+        if motion == "circular":
+            return {"kind": "circular", "center": self.center, "radius": self.radius or 0.0,
+                    "omega": self.angular_velocity, "phase": self.phase, "bounce": self.bounce}
+        if motion in _PATH_MOTIONS:
+            path = (self.position,) + tuple(self.waypoints or ())
+            loop = self.loop if motion == "waypoints" else True
+            if motion == "patrol":                       # out and back: the way back, then the loop closes it
+                path = path + path[-2:0:-1]
+            return {**base, "kind": "polyline", "waypoints": path, "speed": self.speed, "loop": loop}
+        if motion == "profile":
+            return {**base, "kind": "profile", "velocities": self.velocities, "durations": self.durations,
+                    "loop": self.loop}
+        return {**base, "kind": "random_walk", "speed": self.speed, "period": self.period, "seed": self.seed}
 
 
 _PROB = number(ge=0, le=1)
@@ -537,10 +606,40 @@ class IntruderConfig(ObstacleConfig):
                               eq="(11)")
 
 
+_WALL_SHAPE = one_of("polyline", "polygon")
+
+
+@dataclass(frozen=True, eq=False)
+class WallConfig(_ArrayFields):
+    """A static wall: an open polyline (a closed ring when its last point is its first) or a
+    solid polygon, convex or not, with a thickness centred on its points
+    (:mod:`reformation.core.walls`)."""
+
+    shape: str = _f("polyline", _WALL_SHAPE,
+                    "polyline: the segments through points (a closed ring, a room's boundary, when the last "
+                    "point is the first; nothing solid inside); polygon: the solid polygon through points, convex "
+                    "or not, closed implicitly", unit="")
+    points: np.ndarray = _fa((0, 2), float, point_array(min_count=2), "the wall's centreline, [x, y] points, m",
+                             required=True, constraint="at least 2 points (a polygon: 3), finite, no two consecutive "
+                             "equal, a polygon enclosing an area")
+    thickness: float = _f(0.0, _NONNEG, "the wall's thickness, centred on its points (0: a line), m")
+    collision_radius: float = _f(0.1, _NONNEG, "agent centre to wall surface distance counted as a contact "
+                                               "(reported, not prevented), m")
+
+    def __post_init__(self):
+        self._hold_arrays("walls")
+
+
 @dataclass(frozen=True)
 class MetricsConfig:
     settle_tolerance: float = _f(0.05, _POS, "formation first settled: max error below this, m")
     restore_tolerance: float = _f(0.01, _POS, "formation restored: final max error below this, m")
+    deadlock_time: float = _f(10.0, _POS, "deadlocked_agents: an agent away from its reference that makes no "
+                              "progress for this long is deadlocked (docs/metrics.md), s")
+    deadlock_distance: float = _f(0.5, _POS, "deadlocked_agents: away means farther than this from the reference "
+                                  "p_ref(t) + Delta_i - Delta_leader, and stuck within this of one place, m")
+    deadlock_progress: float = _f(0.05, _POS, "deadlocked_agents: progress means getting this much closer to the "
+                                  "reference than the farthest since the stall began, m")
 
 
 @dataclass(frozen=True)
@@ -559,6 +658,7 @@ class Scenario:
     faults: FaultsConfig = field(default_factory=FaultsConfig)
     failures: tuple = ()
     intruders: tuple = ()
+    walls: tuple = ()
 
     def adjacency_matrix(self) -> np.ndarray:
         """The dense ``(N, N)`` adjacency (``a_ij = 1``: agent j sends to agent i)."""
@@ -574,7 +674,7 @@ _SECTIONS = {
     "leader": LeaderConfig, "sensing": SensingConfig, "topology": TopologyConfig,
     "metrics": MetricsConfig, "faults": FaultsConfig,
 }
-_LISTS = {"obstacles": ObstacleConfig, "failures": FailureConfig, "intruders": IntruderConfig}
+_LISTS = {"obstacles": ObstacleConfig, "failures": FailureConfig, "intruders": IntruderConfig, "walls": WallConfig}
 _TOP_KEYS = ("name", "description", *_SECTIONS, "avoidance", *_LISTS)
 
 
@@ -685,6 +785,8 @@ def validate(s: Scenario) -> Scenario:
     """
     if s.__dict__.get("_valid"):
         return s
+    if any(not isinstance(w, WallConfig) for w in s.walls):
+        s = dataclasses.replace(s, walls=_wall_configs(s.walls))
     for name in _SECTIONS:
         check(getattr(s, name), name)
     for key in _LISTS:
@@ -706,6 +808,75 @@ def validate(s: Scenario) -> Scenario:
     return _mark_valid(s)
 
 
+def _wall_configs(walls) -> tuple:
+    """``walls`` as :class:`WallConfig` items: a dict is a ``[[walls]]`` table, a shapely
+    geometry is read by :func:`reformation.core.walls.walls_from_geometry` (a collection gives
+    one wall per part)."""
+    from reformation.core.walls import walls_from_geometry
+
+    if not isinstance(walls, (list, tuple)):
+        raise InputError(f"walls must be a list of walls ([[walls]] tables or shapely geometries); got {walls!r}")
+    out = []
+    for k, w in enumerate(walls):
+        if isinstance(w, WallConfig):
+            out.append(w)
+        elif isinstance(w, dict):
+            out.append(build(WallConfig, w, f"walls[{k}]"))
+        elif hasattr(w, "geom_type"):
+            try:
+                tables = walls_from_geometry(w)
+            except (TypeError, ValueError) as exc:
+                raise InputError(f"walls[{k}] {exc}") from None
+            out += [build(WallConfig, t, f"walls[{k}]") for t in tables]
+        else:
+            raise InputError(f"walls[{k}] must be a [[walls]] table, a WallConfig or a shapely geometry; got {w!r}")
+    return tuple(out)
+
+
+def _check_walls(s: Scenario) -> None:
+    _check_wall_shapes(s)
+    bouncing = [(key, k, o) for key in _MOVING for k, o in enumerate(getattr(s, key)) if o.bounce]
+    if not (bouncing and s.walls):
+        return
+    from reformation.core.walls import make_walls, nearest_wall
+
+    walls = make_walls(s.walls)
+    for key, k, o in bouncing:
+        if o.motion == "circular":
+            start = (o.center[0] + (o.radius or 0.0) * np.cos(o.phase), o.center[1] + (o.radius or 0.0) * np.sin(o.phase))
+            where = f"{key}[{k}] (on its circle at t = 0)"
+        else:
+            start, where = o.position, f"{key}[{k}].position"
+        signed, wall = nearest_wall(np.asarray([start], float), walls)
+        if signed[0] <= 0:
+            raise InputError(f"{where} must be outside every wall for bounce = true; got "
+                             f"{[round(float(x), 6) for x in start]}, inside walls[{int(wall[0])}]")
+
+
+def _check_wall_shapes(s: Scenario) -> None:
+    for k, w in enumerate(s.walls):
+        pts = np.asarray(w.points, float)
+        polygon = w.shape == "polygon"
+        if polygon and len(pts) > 3 and np.array_equal(pts[0], pts[-1]):
+            pts = pts[:-1]
+        need = 3 if polygon else 2
+        if len(pts) < need:
+            raise InputError(f"walls[{k}].points must list at least {need} [x, y] points for shape '{w.shape}'; "
+                             f"got {pts.tolist()}")
+        step = np.diff(np.vstack([pts, pts[:1]]) if polygon else pts, axis=0)
+        same = np.flatnonzero(~step.any(axis=1))
+        if same.size:
+            i = int(same[0])
+            raise InputError(f"walls[{k}].points must have no two consecutive equal points; got "
+                             f"{pts[i].tolist()} at {i} and {(i + 1) % len(pts)}")
+        if polygon:
+            nxt = np.roll(pts, -1, axis=0)
+            area = 0.5 * float(np.sum(pts[:, 0] * nxt[:, 1] - nxt[:, 0] * pts[:, 1]))
+            if abs(area) <= 1e-12 * max(1.0, float(np.abs(pts).max()) ** 2):
+                raise InputError(f"walls[{k}].points must enclose an area for shape 'polygon'; got {pts.tolist()} "
+                                 f"(area {area:g})")
+
+
 def _mark_valid(s: Scenario) -> Scenario:
     object.__setattr__(s, "_valid", True)         # not a field: no part of ==, hash or replace()
     return s
@@ -721,6 +892,9 @@ def _check_together(s: Scenario) -> None:
         raise InputError(f"agents.offsets must have one [x, y] per agent ({n}); got {len(s.agents.offsets)}")
     if s.agents.headings is not None and len(s.agents.headings) != n:
         raise InputError(f"agents.headings must have one angle per agent ({n}); got {len(s.agents.headings)}")
+    if len(s.agents.non_reactive) and int(s.agents.non_reactive.max()) > n:
+        raise InputError(f"agents.non_reactive entries must be agent numbers between 1 and {n}; got "
+                         f"{int(s.agents.non_reactive.max())}")
     if not 1 <= s.agents.leader <= n:
         raise InputError(f"agents.leader must be between 1 and {n}; got {s.agents.leader}")
     form = s.formation
@@ -755,14 +929,18 @@ def _check_together(s: Scenario) -> None:
     _check_leader(s)
     for key in ("obstacles", "intruders"):
         for k, o in enumerate(getattr(s, key)):
-            if o.motion == "waypoints" and o.speed <= 0:
-                raise InputError(f"{key}[{k}].speed must be > 0 for motion 'waypoints'; got {o.speed}")
+            if o.motion in (*_PATH_MOTIONS, "random_walk") and o.speed <= 0:
+                raise InputError(f"{key}[{k}].speed must be > 0 for motion '{o.motion}'; got {o.speed}")
+            if o.motion == "profile" and len(o.velocities) != len(o.durations):
+                raise InputError(f"{key}[{k}].velocities must have one [vx, vy] per duration ({len(o.durations)}); "
+                                 f"got {len(o.velocities)}")
     if s.faults.delay_steps > s.simulation.steps:
         raise InputError(f"faults.delay_steps must be <= the number of steps ({s.simulation.steps}); "
                          f"got {s.faults.delay_steps}")
     for k, f in enumerate(s.failures):
         if f.agent > n:
             raise InputError(f"failures[{k}].agent must be between 1 and {n}; got {f.agent}")
+    _check_walls(s)
 
 
 def _check_range(s: Scenario) -> None:

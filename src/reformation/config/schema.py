@@ -19,7 +19,7 @@ section); a field's ``unit`` and ``eq`` metadata, where given, win over what the
 
 Examples
 --------
->>> [r["key"] for r in schema_rows("metrics")]
+>>> [r["key"] for r in schema_rows("metrics")][:2]
 ['settle_tolerance', 'restore_tolerance']
 >>> (r := schema_rows("formation")[0])["key"], r["default"], r["unit"], r["eq"], r["constraint"]
 ('gain', '1.0', '1/s', '(2)', '> 0')
@@ -40,13 +40,13 @@ __all__ = ["TABLES", "schema_rows", "schema_text", "schema_markdown"]
 
 #: The tables of a scenario file, in the order a file lists them; ``scenario``: the top-level keys.
 TABLES = ["scenario", "simulation", "agents", "formation", "leader", "sensing", "avoidance", "topology",
-          "metrics", "faults", "obstacles", "failures", "intruders"]
+          "metrics", "faults", "obstacles", "walls", "failures", "intruders"]
 
 _CLASSES = {"simulation": sc.SimulationConfig, "agents": sc.AgentsConfig, "formation": sc.FormationConfig,
             "leader": sc.LeaderConfig, "sensing": sc.SensingConfig, "topology": sc.TopologyConfig,
             "metrics": sc.MetricsConfig, "faults": sc.FaultsConfig, "obstacles": sc.ObstacleConfig,
-            "failures": sc.FailureConfig, "intruders": sc.IntruderConfig}
-_ARRAYS_OF_TABLES = ("obstacles", "failures", "intruders")
+            "walls": sc.WallConfig, "failures": sc.FailureConfig, "intruders": sc.IntruderConfig}
+_ARRAYS_OF_TABLES = ("obstacles", "walls", "failures", "intruders")
 
 _INTRO = {
     "scenario": "The top-level keys.",
@@ -60,6 +60,9 @@ _INTRO = {
     "metrics": "Tolerances of the reported metrics.",
     "faults": "Communication and sensor faults, drawn from simulation.seed.",
     "obstacles": "Moving obstacles, one [[obstacles]] table each. A key of another motion is refused.",
+    "walls": ("Static walls, one [[walls]] table each: polylines (open, or a closed ring) and solid polygons "
+              "(convex or not) with a thickness (docs/walls.md). Every law perceives the nearest point of each wall "
+              "within sensing.detection_radius, with zero velocity, at every step."),
     "failures": "Agents that fail during the run, one [[failures]] table each.",
     "intruders": ("Agents outside A that broadcast a forged formation reference, one [[intruders]] table each; "
                   "the keys of [[obstacles]] plus forged_offset."),
@@ -315,8 +318,10 @@ The same reference on the command line: `reformation schema [TABLE]`, e.g.
 motion has its own keys (column *motion*; empty: every motion). A key of another motion
 is refused (`radius` on a `linear` obstacle), and a motion's defining key must be given
 (`velocity` for `linear`, `radius` for `circular`, `waypoints` and `speed` for
-`waypoints`). `static` and `stationary` are the same motion in both places; the resolved
-file writes `static` for obstacles and `stationary` for the leader.
+`waypoints`, `patrol` and `loop`, `velocities` and `durations` for `profile`, `speed` for
+`random_walk`). `static` and `stationary` are the same motion in both places; the resolved
+file writes `static` for obstacles and `stationary` for the leader. Obstacles that
+`bounce` reflect off the `[[walls]]` (docs/walls.md).
 
 **Overrides.** `reformation run SCENARIO --set KEY=VALUE` (and `load_scenario(...,
 overrides)`) sets a dotted key; the value is read as TOML, a bare word as a string. An item

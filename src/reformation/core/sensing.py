@@ -28,7 +28,7 @@ import numpy as np
 
 from reformation.core.geometry import norm2, sum_by_index
 
-__all__ = ["SensingState", "Perception", "init_sensing", "sample", "perceive", "oracle",
+__all__ = ["SensingState", "Perception", "with_walls", "with_wall_pairs", "init_sensing", "sample", "perceive", "oracle",
            "PairSensingState", "PairPerception", "init_pair_sensing", "sample_pairs", "perceive_pairs", "oracle_pairs"]
 
 
@@ -51,6 +51,66 @@ class Perception:
     position: np.ndarray
     velocity: np.ndarray
     known: np.ndarray
+    walls: int = 0                # the last ``walls`` slots are walls (their nearest points, at rest)
+
+    def without_walls(self) -> "Perception":
+        """The moving obstacles only (laws that treat walls by their segments)."""
+        if not self.walls:
+            return self
+        M = self.known.shape[2] - self.walls
+        return Perception(self.position[:, :, :M], self.velocity[:, :, :M], self.known[:, :, :M])
+
+
+def with_wall_pairs(perception: "PairPerception", n_walls: int, episode: np.ndarray, agent: np.ndarray,
+                    wall: np.ndarray, position: np.ndarray) -> "PairPerception":
+    """:func:`with_walls` for a pair perception, from the (episode, agent, wall) pairs and
+    their perceived points ``position`` ``(Q, 2)`` directly (no ``(B, N, W)`` array)."""
+    B, N, M = perception.shape
+    W = n_walls
+    # both lists are sorted by (episode, agent, obstacle) and every wall index is past the
+    # obstacles': merge them, each wall pair after its agent's obstacle pairs
+    mine = perception.episode.astype(np.int64) * N + perception.agent
+    theirs = np.asarray(episode, np.int64) * N + np.asarray(agent)
+    at = np.searchsorted(mine, theirs, side="right") + np.arange(len(theirs))
+    total = len(mine) + len(theirs)
+    old = np.ones(total, bool)
+    old[at] = False
+
+    def merged(a, b, tail=()):
+        out = np.empty((total, *tail), np.result_type(a, b))
+        out[old], out[at] = a, b
+        return out
+
+    return PairPerception(shape=(B, N, M + W), episode=merged(perception.episode, episode),
+                          agent=merged(perception.agent, agent), obstacle=merged(perception.obstacle, M + np.asarray(wall)),
+                          position=merged(perception.position, position, (2,)),
+                          velocity=merged(perception.velocity, np.zeros((len(theirs), 2)), (2,)),
+                          walls=perception.walls + W)
+
+
+def with_walls(perception, wall_position: np.ndarray, wall_known: np.ndarray):
+    """``perception`` (dense or pairs) with the walls' perceived points appended after the
+    obstacles, at zero velocity: ``wall_position`` ``(B, N, W, 2)``, ``wall_known`` ``(B, N, W)``
+    (:func:`reformation.core.walls.wall_perception`)."""
+    W = wall_known.shape[2]
+    if isinstance(perception, PairPerception):
+        B, N, M = perception.shape
+        e, i, w = np.nonzero(wall_known)
+        episode = np.concatenate([perception.episode, e])
+        agent = np.concatenate([perception.agent, i])
+        obstacle = np.concatenate([perception.obstacle, M + w])
+        order = np.argsort((episode * N + agent) * (M + W) + obstacle, kind="stable")
+        return PairPerception(shape=(B, N, M + W), episode=episode[order], agent=agent[order],
+                              obstacle=obstacle[order],
+                              position=np.concatenate([perception.position, wall_position[e, i, w]])[order],
+                              velocity=np.concatenate([perception.velocity, np.zeros((len(e), 2))])[order],
+                              walls=perception.walls + W)
+    B, N = wall_known.shape[:2]
+    position = np.concatenate([np.broadcast_to(perception.position, perception.known.shape + (2,)), wall_position], axis=2)
+    velocity = np.concatenate([np.broadcast_to(perception.velocity, perception.known.shape + (2,)),
+                               np.zeros(wall_position.shape)], axis=2)
+    known = np.concatenate([perception.known, wall_known], axis=2)
+    return Perception(position=position, velocity=velocity, known=known, walls=perception.walls + W)
 
 
 def init_sensing(batch: int, n_agents: int, n_obstacles: int) -> SensingState:
@@ -176,6 +236,16 @@ class PairPerception:
     obstacle: np.ndarray
     position: np.ndarray
     velocity: np.ndarray
+    walls: int = 0                # obstacle indices from shape[2] - walls on are walls
+
+    def without_walls(self) -> "PairPerception":
+        """The moving obstacles' pairs only."""
+        if not self.walls:
+            return self
+        B, N, MW = self.shape
+        keep = self.obstacle < MW - self.walls
+        return PairPerception(shape=(B, N, MW - self.walls), episode=self.episode[keep], agent=self.agent[keep],
+                              obstacle=self.obstacle[keep], position=self.position[keep], velocity=self.velocity[keep])
 
     @property
     def flat_agent(self) -> np.ndarray:
@@ -201,7 +271,7 @@ class PairPerception:
         pos[self.episode, self.agent, self.obstacle] = self.position
         vel[self.episode, self.agent, self.obstacle] = self.velocity
         known[self.episode, self.agent, self.obstacle] = True
-        return Perception(position=pos, velocity=vel, known=known)
+        return Perception(position=pos, velocity=vel, known=known, walls=self.walls)
 
     def padded(self) -> Perception:
         """A ``(B, N, K)`` :class:`Perception`: each agent's known obstacles in obstacle order,

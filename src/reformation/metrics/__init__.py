@@ -7,7 +7,8 @@
   and per-link ``arrays``, :meth:`EpisodeTable.to_dicts` for ``metrics.json``);
 * the default observers, in update order (:data:`DEFAULT_METRICS`): ``proximity``
   (clearance, contacts, protection time), ``effort``, ``settling``, ``formation_error``,
-  ``link_events``, ``admission``, ``communication``, ``infeasible``, ``recovery``;
+  ``link_events``, ``admission``, ``communication``, ``infeasible``, ``recovery``, ``walls``
+  (wall clearance and contacts), ``deadlock``;
 * :class:`MetricsAccumulator` (:mod:`reformation.metrics.accumulate`): the previous
   interface (keyword constructor, ``update(t, positions, ...)``, ``finalize(t_end,
   link_pairs) -> list[dict]``) on top of :class:`Metrics`.

@@ -75,6 +75,10 @@ class MetricContext:
     n_intruders: int = 0
     adjacency: np.ndarray | None = None  # (N, N) A, or None (large swarms: no dense matrix)
     link_pairs: np.ndarray | None = None  # (L, 2) agents of each link, i < j (names in to_dicts)
+    walls: Any = None                   # reformation.core.walls.Walls, or None: no walls
+    deadlock_time: float = 10.0         # metrics.deadlock_time, s
+    deadlock_distance: float = 0.5      # metrics.deadlock_distance, m
+    deadlock_progress: float = 0.05     # metrics.deadlock_progress, m
 
     def __post_init__(self):
         object.__setattr__(self, "obstacle_radius", np.asarray(self.obstacle_radius, float).reshape(-1))
@@ -105,6 +109,8 @@ class MetricFrame:
     silent: np.ndarray | None = None    # (B, E) in range, sender not transmitting (with lost)
     admitted_extra: Any = None          # reformation.core.spatial.Pairs (episode, receiver, sender) or None
     infeasible: np.ndarray | None = None  # (B, N) the law found no safe command
+    reference: np.ndarray | None = None   # (B or 1, N, 2) each agent's reference p_ref(t) + Delta_i - Delta_leader;
+                                          # None (frames built by hand): deadlock measures the formation error
 
 
 class Metric:

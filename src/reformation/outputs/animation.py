@@ -27,6 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
+from reformation.outputs.frames import draw_walls, walls_of
+
 __all__ = ["Animator", "animate", "frame_times", "FORMATS", "DEFAULT_FPS"]
 
 FORMATS = ("mp4", "gif")
@@ -93,6 +95,14 @@ class Animator:
             self.clearance = nearest_distance(self.pos, self.obs).min(axis=1)   # KD-tree for a swarm: no T x N x M array
         else:
             self.clearance = np.full(T, np.inf)
+        self.walls = walls_of(traj)
+        self.wall_clearance = None
+        if self.walls:
+            from reformation.core.walls import make_walls, nearest_wall
+
+            geometry = make_walls([{"shape": "polygon" if s else "polyline", "points": p, "thickness": h}
+                                   for p, s, h in self.walls])
+            self.wall_clearance = nearest_wall(self.pos.reshape(-1, 2), geometry)[0].reshape(T, N).min(axis=1)
         pts = self.pos.reshape(-1, 2) if not self.obs.size else np.concatenate([self.pos.reshape(-1, 2),
                                                                                self.obs.reshape(-1, 2)])
         lo, hi = pts.min(0), pts.max(0)
@@ -107,6 +117,8 @@ class Animator:
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_title(title or "run", fontsize="medium")
+        if self.walls:
+            draw_walls(ax, self.walls)                                           # static: in the background
         small = N <= 50
         lw = 1.2 if small else 0.4
         for m in range(self.obs.shape[1]):                                      # the whole tracks, once
@@ -176,7 +188,8 @@ class Animator:
             self.quiver.set_offsets(p)
             self.quiver.set_UVC(np.cos(self.headings[k]) * self.arrow, np.sin(self.headings[k]) * self.arrow)
         clear = self.clearance[k]
-        self.clock.set_text(f"t = {self.t[k]:7.2f} s\nclearance {clear:7.3f} m\n"
+        walls = "" if self.wall_clearance is None else f"wall clearance {self.wall_clearance[k]:7.3f} m\n"
+        self.clock.set_text(f"t = {self.t[k]:7.2f} s\nclearance {clear:7.3f} m\n{walls}"
                             f"max error {self.error[k].max():7.3f} m\nlinks down {int((~up).sum())} of {len(up)}")
 
     def render(self, k: int) -> np.ndarray:

@@ -25,6 +25,7 @@ import numpy as np
 
 from reformation.core.spatial import nearest_distance
 from reformation.core.links import links_down
+from reformation.outputs.frames import draw_walls, walls_of
 
 # Above this many agents (links) the figures drop per-agent labels (per-link rows) and draw
 # lines as collections, so a swarm's figures take seconds, not minutes.
@@ -105,6 +106,7 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     n = pos.shape[1]
     link_up = ~links_down(up, link_of_arc, len(pairs))
     headings = traj["headings"][:, 0] if "headings" in traj else None
+    walls = walls_of(traj)
     written = []
 
     # snapshots
@@ -123,6 +125,8 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     swarm = n > SWARM_MIN
     for ax, label, when in zip(axes, labels, times):
         k = _index(t, when)
+        if walls:
+            draw_walls(ax, walls)
         ax.add_collection(LineCollection(pos[: k + 1].transpose(1, 0, 2), lw=0.6, color="0.75"))
         if obs.size:
             ax.add_collection(LineCollection(obs[: k + 1].transpose(1, 0, 2), lw=0.6, ls=":", color="tab:orange"))
@@ -235,11 +239,20 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
             ax.axhline(collision_radius, color="tab:red", ls="--", label=f"collision radius {collision_radius:g} m")
         if protection_radius is not None:
             ax.axhline(protection_radius, color="tab:orange", ls=":", label=f"protection radius {protection_radius:g} m")
-        ax.set_yscale("log")
+    if walls:                                                      # signed: negative inside a wall
+        from reformation.core.walls import make_walls, nearest_wall
+
+        geometry = make_walls([{"shape": "polygon" if s else "polyline", "points": p, "thickness": h}
+                               for p, s, h in walls])
+        near, _ = nearest_wall(pos.reshape(-1, 2), geometry)
+        ax.plot(t, near.reshape(pos.shape[:2]).min(axis=1), color="0.3", label="nearest agent-wall (signed)")
+    if obs.size or walls:
+        ax.set_yscale("symlog", linthresh=1e-2) if walls else ax.set_yscale("log")
         ax.legend()
     ax.set_xlabel("t [s]")
     ax.set_ylabel("distance [m]")
-    ax.set_title(f"{title}: clearance (min {metrics.get('min_clearance') or float('nan'):.3f} m)")
+    wall_text = f", walls {metrics['min_wall_clearance']:.3f} m" if metrics.get("min_wall_clearance") is not None else ""
+    ax.set_title(f"{title}: clearance (min {metrics.get('min_clearance') or float('nan'):.3f} m{wall_text})")
     ax.grid(alpha=0.3)
     written += _save(fig, out_dir / "clearance.png", plt, formats)
     return written

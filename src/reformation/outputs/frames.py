@@ -7,19 +7,62 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["draw_frame", "frame_rgb"]
+__all__ = ["draw_frame", "frame_rgb", "walls_of", "draw_walls", "wall_outlines"]
+
+
+def walls_of(traj) -> list[tuple[np.ndarray, bool, float]]:
+    """The walls of a trajectory (a :class:`~reformation.sim.trajectory.Trajectory` or the
+    mapping of a ``trajectory.npz``): ``(points (P, 2), solid, thickness)`` each; ``[]``: none."""
+    if "wall_points" not in traj:
+        return []
+    points, first = np.asarray(traj["wall_points"], float), np.asarray(traj["wall_first"], int)
+    ends = [*first[1:].tolist(), len(points)]
+    return [(points[a:b], bool(s), float(h)) for a, b, s, h in
+            zip(first.tolist(), ends, np.asarray(traj["wall_solid"]), np.asarray(traj["wall_thickness"]))]
+
+
+def wall_outlines(walls) -> list[np.ndarray]:
+    """Each wall's outline as a closed ring ``(P, 2)`` to fill (a polygon, or a thick wall's
+    buffer), or its centreline to stroke (a line of zero thickness)."""
+    out = []
+    for points, solid, thickness in walls:
+        if thickness > 0:
+            import shapely
+
+            geom = shapely.Polygon(points) if solid else shapely.LineString(points)
+            shape = geom.buffer(thickness / 2, quad_segs=8)
+            parts = getattr(shape, "geoms", [shape])
+            out += [np.asarray(p.exterior.coords) for p in parts if not p.is_empty]
+        elif solid:
+            out.append(np.vstack([points, points[:1]]))
+        else:
+            out.append(np.asarray(points))
+    return out
+
+
+def draw_walls(ax, walls) -> None:
+    """Walls on ``ax``: polygons and thick walls filled dark grey, zero-thickness lines stroked."""
+    from matplotlib.patches import Polygon
+
+    for (points, solid, thickness), ring in zip(walls, wall_outlines(walls)):
+        if solid or thickness > 0:
+            ax.add_patch(Polygon(ring, closed=True, facecolor="0.35", edgecolor="0.2", lw=0.8, zorder=2))
+        else:
+            ax.plot(ring[:, 0], ring[:, 1], color="0.2", lw=2.0, solid_capstyle="round", zorder=2)
 
 
 def draw_frame(ax, positions: np.ndarray, pairs: np.ndarray, link_up: np.ndarray, obstacles: np.ndarray, *,
                leader: int, protection_radius: float | None = None, headings: np.ndarray | None = None,
-               trails: np.ndarray | None = None) -> None:
+               trails: np.ndarray | None = None, walls=()) -> None:
     """Draw one episode's state on ``ax``: ``positions`` (N, 2), ``pairs`` (L, 2) the links of
     A, ``link_up`` (L,), ``obstacles`` (M, 2), ``headings`` (N,) or ``None``, ``trails``
-    (T, N, 2) past positions or ``None``."""
+    (T, N, 2) past positions or ``None``, ``walls`` as :func:`walls_of` gives them."""
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
 
     n = positions.shape[0]
+    if walls:
+        draw_walls(ax, walls)
     if trails is not None and len(trails) > 1:
         ax.add_collection(LineCollection(trails.transpose(1, 0, 2), lw=0.6, color="0.75"))
     if len(pairs):
@@ -40,7 +83,7 @@ def draw_frame(ax, positions: np.ndarray, pairs: np.ndarray, link_up: np.ndarray
 
 
 def frame_rgb(positions, pairs, link_up, obstacles, *, leader: int, protection_radius=None, headings=None,
-              trails=None, limits=None, title: str = "", size=(480, 480)) -> np.ndarray:
+              trails=None, limits=None, title: str = "", size=(480, 480), walls=()) -> np.ndarray:
     """The frame as an ``(H, W, 3)`` ``uint8`` array (``size`` = (W, H) pixels); ``limits``
     ``((x0, x1), (y0, y1))`` fixes the view (default: the points with a 1 m margin)."""
     import matplotlib
@@ -54,7 +97,7 @@ def frame_rgb(positions, pairs, link_up, obstacles, *, leader: int, protection_r
     FigureCanvasAgg(fig)
     ax = fig.add_subplot()
     draw_frame(ax, positions, pairs, link_up, obstacles, leader=leader, protection_radius=protection_radius,
-               headings=headings, trails=trails)
+               headings=headings, trails=trails, walls=walls)
     if limits is None:
         pts = np.concatenate([positions, obstacles]) if len(obstacles) else positions
         lo, hi = pts.min(0) - 1.0, pts.max(0) + 1.0

@@ -198,8 +198,19 @@ def pack_trajectory(traj, *, episode: int = 0, protection_radius: float | None =
         "avoiding": _bits(np.linalg.norm(u_obs[idx], axis=-1) > 0),
         "headings": _b64(headings[idx], "<f4") if headings is not None else None,
         "timeline": _timeline(link_up, t, pairs),
+        "walls": _walls(traj),
     }
     return data
+
+
+def _walls(traj) -> list[dict]:
+    """The walls as the player draws them: each outline (``points``, flat x, y, m) filled
+    (polygons, thick walls) or stroked (lines of zero thickness)."""
+    from reformation.outputs.frames import wall_outlines, walls_of
+
+    walls = walls_of(traj)
+    return [{"points": [round(float(v), 6) for v in ring.reshape(-1)], "fill": bool(solid or thickness > 0)}
+            for (_, solid, thickness), ring in zip(walls, wall_outlines(walls))]
 
 
 # --- the sections ---------------------------------------------------------------------------

@@ -14,7 +14,11 @@ It covers the laws ``paper``, ``corrected``, ``apf`` and ``none``; estimate and 
 sensing with noise and missed samples; eq. (11) with hysteresis and dwell under the
 whitelist; packet loss (Bernoulli, Gilbert-Elliott), delay, drop and hold; agents that stop
 moving or transmitting; single-integrator and unicycle dynamics; obstacles on static,
-linear, circular and waypoint tracks; every default metric. It needs the run to be
+linear, circular and waypoint tracks (patrol and loop motions are looping waypoint tracks);
+every default metric (``deadlocked_agents`` from the positions the kernel records, a chunk
+of episodes at a time, by :mod:`reformation.sim._deadlock_kernel`; the wall metrics are
+``None`` and 0: no walls). Walls, the ``profile``, ``random_walk`` and bouncing tracks and
+``agents.non_reactive`` run on the NumPy engine. It needs the run to be
 recorded as metrics only (no trajectory) with the default metric set and no observers;
 dense neighbour search (the swarm paths are NumPy's); and, when the run draws random
 numbers, one generator per episode (:func:`reformation.studies.episodes.simulate_episodes`)
@@ -33,7 +37,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from reformation.core.tracks import evaluate
+from reformation.core.tracks import KINDS, evaluate
 from reformation.metrics import EpisodeTable, Metrics
 from reformation.metrics.base import nan_if_not_finite, registered_metrics
 from reformation.metrics.defaults import DEFAULT_METRICS
@@ -48,6 +52,11 @@ MAX_AGENTS = 64
 _LAWS = {"none": 0, "paper": 1, "corrected": 1, "apf": 2}
 _DYNAMICS = {"single_integrator": 0, "unicycle": 1}
 _LOSS = {"none": 0, "bernoulli": 1, "gilbert_elliott": 2}
+#: The obstacle tracks the kernel evaluates (patrol and loop motions are polylines that loop).
+_TRACK_KINDS = ("static", "linear", "circular", "polyline")
+#: Bytes of recorded positions each thread keeps at a time: the kernel records the positions of
+#: a chunk of episodes, from which ``deadlocked_agents`` is computed (the kernel has no deadlock).
+_TRAJECTORY_CHUNK_BYTES = 8_000_000
 
 
 def available() -> str | None:
@@ -84,6 +93,15 @@ def why_not_compiled(model: Model, *, batch: int, record: bool, rng=None, metric
         return f"topology.trust '{s.topology.trust}' (the compiled engine has the whitelist)"
     if model.intruders.count:
         return "intruders"
+    if model.walls:
+        return "walls ([[walls]]: the compiled engine has no walls)"
+    odd = [k for k in set(model.obstacles.kind.tolist()) if KINDS[k] not in _TRACK_KINDS]
+    if odd:
+        which = [f"{i}" for i, kind in enumerate(model.obstacles.kind.tolist()) if kind in odd]
+        return (f"obstacles[{which[0]}] moves on a '{KINDS[odd[0]]}' track (the compiled engine has "
+                f"{', '.join(_TRACK_KINDS)})")
+    if len(s.agents.non_reactive):
+        return "agents.non_reactive (the compiled engine has every agent avoid)"
     if record:
         return "a trajectory is recorded (the compiled engine keeps the metrics only)"
     if metrics is not None or registered_metrics() != DEFAULT_METRICS:
@@ -197,17 +215,39 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
     out = (np.zeros((B, K.O_F_COUNT)), np.zeros((B, K.O_I_COUNT), np.int64),
            np.zeros((B, N, K.A_F_COUNT)), np.zeros((B, N, K.A_I_COUNT), np.int64),
            np.zeros((B, E, K.E_COUNT), np.int64), np.zeros((B, L, K.K_COUNT), np.int64))
-    traj = positions if positions is not None else np.zeros((0, 0, 0, 2))
     gens = getattr(rng, "generators", None)
     own = gens is not None and draws_random_numbers(model)        # each episode from its own stream
     one = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0)   # never drawn from if not own
+    # deadlocked_agents from the recorded positions, a chunk of episodes at a time
+    from reformation.metrics.deadlock import deadlock_window
+    from reformation.sim._deadlock_kernel import deadlocked
+    from reformation.sim.rollout import references
+
+    reference = np.ascontiguousarray(references(model, times), float)              # (T, N, 2)
+    m = s.metrics
+    window = deadlock_window(m.deadlock_time, model.dt)
+    dead = np.zeros(B, np.int64)
+    chunk = max(1, _TRAJECTORY_CHUNK_BYTES // ((steps + 1) * max(N, 1) * 16))
+
+    def sliced(lo, hi):
+        """The kernel's arguments for episodes lo .. hi - 1 as episodes 0 .. hi - lo - 1."""
+        per = list(arrays)
+        for at in range(8, 16):                   # origin, velocity, center, radius, omega, phase, start_time, speed
+            per[at] = per[at][lo:hi]
+        per[-2], per[-1] = per[-2][lo:hi], per[-1][lo:hi]             # pos0, head0
+        return per, [o[lo:hi] for o in out]
 
     def run(lo, hi):
-        if own:
-            for b in range(lo, hi):
-                K.run_episodes(b, b + 1, gens[b], ip, fp, *arrays, *out, traj)
-        else:
-            K.run_episodes(lo, hi, one, ip, fp, *arrays, *out, traj)
+        for c0 in range(lo, hi, chunk):
+            c1 = min(c0 + chunk, hi)
+            per, outs = sliced(c0, c1)
+            traj = positions[c0:c1] if positions is not None else np.zeros((c1 - c0, steps + 1, N, 2))
+            if own:
+                for b in range(c0, c1):
+                    K.run_episodes(b - c0, b - c0 + 1, gens[b], ip, fp, *per, *outs, traj)
+            else:
+                K.run_episodes(0, c1 - c0, one, ip, fp, *per, *outs, traj)
+            deadlocked(traj, reference, window, m.deadlock_distance, m.deadlock_progress, dead[c0:c1])
 
     threads = _threads(threads, B)
     if threads == 1 or (not own and isinstance(rng, np.random.Generator) and draws_random_numbers(model)):
@@ -217,7 +257,7 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
         bounds = np.linspace(1, B, threads + 1).astype(int)    # compiling from two threads at once crashes
         with ThreadPoolExecutor(threads) as pool:
             list(pool.map(run, bounds[:-1], bounds[1:]))
-    return _table(model, metric_context(model, B), out)
+    return _table(model, metric_context(model, B), out, dead)
 
 
 def _threads(threads, batch) -> int:
@@ -226,7 +266,7 @@ def _threads(threads, batch) -> int:
     return max(1, min(int(threads), batch))
 
 
-def _table(model: Model, context, out) -> EpisodeTable:
+def _table(model: Model, context, out, dead) -> EpisodeTable:
     """The :class:`EpisodeTable` the NumPy engine's metrics would give, from the kernel's
     accumulators (each column as the metric's own ``finalize`` computes it)."""
     from reformation.sim import _kernel as K
@@ -273,6 +313,8 @@ def _table(model: Model, context, out) -> EpisodeTable:
         "formation_restored": (final <= context.restore_tolerance) & none_down,
         "recovery_time": np.where(~np.isnan(first) & none_down, of[:, K.O_ALL_UP_SINCE] - first, np.nan),
         "restore_time": of[:, K.O_WITHIN_SINCE],
+        "min_wall_clearance": np.full(B, np.nan), "wall_collisions": np.zeros(B, np.int64),     # no walls here
+        "deadlocked_agents": dead,
     }
     if M == 0:       # no obstacle: the NumPy metrics never touch these
         values["min_clearance"] = np.full(B, np.nan)

@@ -21,6 +21,7 @@ from reformation.core.formation import ConsensusOperator, consensus_operator
 from reformation.core.links import LinkState, init_links, link_pairs
 from reformation.core.spatial import use_tree
 from reformation.core.tracks import Tracks, evaluate, make_tracks
+from reformation.core.walls import Walls, make_walls, no_walls
 from reformation.dynamics.base import Dynamics, DynamicsState, check_step, dynamics_class
 from reformation.topology.checks import check_formation
 
@@ -53,6 +54,8 @@ class Model:
     ideal_links: bool             # no loss, no delay, nobody stops transmitting
     pair_sensing: bool            # sensing state keyed by (agent, obstacle) pair, pairs from a KD-tree
     consensus: ConsensusOperator  # A for eq. (2): every arc up as one product
+    walls: Walls = dataclasses.field(default_factory=no_walls)   # [[walls]]: W walls as S segments
+    non_reactive: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, bool))  # (N,) agents.non_reactive
 
 
 @dataclass(frozen=True)
@@ -119,10 +122,11 @@ def _dwell_steps(s: Scenario) -> int:
     return int(np.ceil(steps - 1e-9)) if steps <= s.simulation.steps + 1 else s.simulation.steps + 1
 
 
-def law_context(s: Scenario) -> LawContext:
+def law_context(s: Scenario, walls: Walls | None = None) -> LawContext:
     """What the law of ``s`` sees besides the perception (the current velocity: per step)."""
+    walls = make_walls(s.walls) if walls is None else walls
     return LawContext(dt=s.simulation.dt, agent_radius=s.agents.collision_radius,
-                      detection_radius=s.sensing.detection_radius)
+                      detection_radius=s.sensing.detection_radius, walls=walls if walls else None)
 
 
 def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | None = None) -> Model:
@@ -131,7 +135,8 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
     s = validate(scenario)
     check_formation(s)            # the graph checks (leader reaches all, gain * dt bound): InputError
     dynamics = _dynamics(s.agents)
-    context = law_context(s)
+    walls = make_walls(s.walls)
+    context = law_context(s, walls)
     check_step(dynamics, s.simulation.dt)
     arcs = s.formation.arc_array()
     pairs, link_of_arc = link_pairs(arcs)
@@ -141,14 +146,16 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
         fail[f.mode][f.agent - 1] = min(fail[f.mode][f.agent - 1], f.time)
     return Model(
         scenario=s, arcs=arcs, offsets=np.asarray(s.agents.offsets, float), leader=s.agents.leader_index,
-        obstacles=make_tracks(obstacle_specs if obstacle_specs is not None else [o.track() for o in s.obstacles], batch),
+        obstacles=make_tracks(obstacle_specs if obstacle_specs is not None else [o.track() for o in s.obstacles], batch,
+                              dt=s.simulation.dt, steps=s.simulation.steps, walls=walls),
         leader_track=_leader_track(s, 1),
         law=s.avoidance.build().resolve(context), dt=s.simulation.dt, law_context=context,
         dynamics=dynamics,
         sample_every=int(round(s.sensing.sampling_period / s.simulation.dt)),
         dwell_steps=_dwell_steps(s),
         link_pairs=pairs, link_of_arc=link_of_arc,
-        intruders=make_tracks([o.track() for o in s.intruders], batch),
+        intruders=make_tracks([o.track() for o in s.intruders], batch, dt=s.simulation.dt,
+                              steps=s.simulation.steps, walls=walls),
         forged_offset=np.asarray([o.forged_offset for o in s.intruders], float).reshape(-1, 2),
         arc_keys=arcs[:, 0].astype(np.int64) * n + arcs[:, 1],      # sorted: arcs are row-major sorted
         stop_moving_time=fail["stop_moving"], stop_transmitting_time=fail["stop_transmitting"],
@@ -156,6 +163,8 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
                      and not np.isfinite(fail["stop_transmitting"]).any()),
         pair_sensing=use_tree(s.simulation.neighbor_search, n, len(s.obstacles)),
         consensus=consensus_operator(arcs, n),
+        walls=walls,
+        non_reactive=np.isin(np.arange(n), np.asarray(s.agents.non_reactive, int) - 1),
     )
 
 

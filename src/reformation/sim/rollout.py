@@ -12,11 +12,12 @@ import numpy as np
 
 from reformation.core.sizes import DENSE_CHECK_MAX_AGENTS
 from reformation.core.formation import formation_error
+from reformation.core.tracks import evaluate
 from reformation.metrics import EpisodeTable, MetricContext, MetricFrame, Metrics
 from reformation.sim.model import Model
 from reformation.sim.step import step
 
-__all__ = ["rollout", "MetricsObserver", "metric_context"]
+__all__ = ["rollout", "MetricsObserver", "metric_context", "references"]
 
 
 def metric_context(model: Model, batch: int) -> MetricContext:
@@ -33,7 +34,16 @@ def metric_context(model: Model, batch: int) -> MetricContext:
         protection_radius=law.protection_radius if law.protection_radius is not None else s.sensing.detection_radius,
         settle_tolerance=s.metrics.settle_tolerance, restore_tolerance=s.metrics.restore_tolerance,
         search=s.simulation.neighbor_search, n_intruders=model.intruders.count,
-        adjacency=s.adjacency_matrix() if n <= DENSE_CHECK_MAX_AGENTS else None, link_pairs=model.link_pairs)
+        adjacency=s.adjacency_matrix() if n <= DENSE_CHECK_MAX_AGENTS else None, link_pairs=model.link_pairs,
+        walls=model.walls if model.walls else None, deadlock_time=s.metrics.deadlock_time,
+        deadlock_distance=s.metrics.deadlock_distance, deadlock_progress=s.metrics.deadlock_progress)
+
+
+def references(model: Model, t) -> np.ndarray:
+    """Each agent's reference ``p_ref(t) + Delta_i - Delta_leader``: ``(1, N, 2)``, or ``(B, N, 2)``
+    for per-episode times ``t`` (B,); the leader's is ``p_ref(t)``."""
+    ref_pos, _ = evaluate(model.leader_track, t)                 # (1 or B, 1, 2)
+    return ref_pos + (model.offsets - model.offsets[model.leader])[None]
 
 
 class MetricsObserver:
@@ -49,7 +59,7 @@ class MetricsObserver:
         self.metrics.update(MetricFrame(
             t=info.t, positions=state.positions, obstacles=info.obstacle_pos, up=info.up, u_obs=info.u_obs,
             velocity=info.velocity, error=error, lost=info.lost, silent=info.silent,
-            admitted_extra=info.admitted_extra, infeasible=info.infeasible))
+            admitted_extra=info.admitted_extra, infeasible=info.infeasible, reference=references(self.model, info.t)))
 
     def finalize(self) -> EpisodeTable:
         m = self.model

@@ -6,7 +6,8 @@ stage                what it computes
 ===================  ===========================================================================
 ``obstacles``        the obstacles' true positions and velocities on their exact tracks
 ``links``            ``A'(k) = A o 1[d_ij <= R_c]`` (eq. 11, optional hysteresis / dwell)
-``sensing``          at each sampling instant (every ``t_s``) the eq. (3) estimates
+``sensing``          at each sampling instant (every ``t_s``) the eq. (3) estimates; the
+                     walls' nearest points (at rest) at every step
 ``communication``    which arcs deliver (loss, delay, silent senders)
 ``consensus``        eq. (2) over the delivering arcs of ``A'(k)`` (plus admitted senders
                      under open trust)
@@ -35,6 +36,7 @@ from reformation.core.formation import admitted_consensus_velocity, formation_ve
 from reformation.core.links import update_links
 from reformation.core.spatial import Pairs, pairs_within
 from reformation.core.tracks import evaluate
+from reformation.core.walls import wall_pairs, wall_perception
 from reformation.dynamics.base import DynamicsState
 from reformation.sim.model import Model, SimState
 
@@ -73,7 +75,26 @@ def links_stage(state: SimState, model: Model):
 
 
 def sensing_stage(state: SimState, model: Model, rng, t: float, obs_pos: np.ndarray, obs_vel: np.ndarray):
-    """``(sensing state, perception)``: eq. (3) samples every ``t_s``, or the oracle."""
+    """``(sensing state, perception)``: eq. (3) samples every ``t_s``, or the oracle; then the
+    walls' nearest points within the detection radius, at rest, after the obstacles
+    (:func:`reformation.core.walls.wall_perception`)."""
+    sens, perception = _obstacle_sensing(state, model, rng, t, obs_pos, obs_vel)
+    if model.walls:
+        R = model.scenario.sensing.detection_radius
+        if isinstance(perception, sensing_mod.PairPerception):     # large swarms: the pairs, no (B, N, W) array
+            B, N = state.positions.shape[:2]
+            flat = state.positions.reshape(B * N, 2)
+            pairs = wall_pairs(flat, model.walls, R)
+            episode, agent = np.divmod(pairs.point, N)
+            perception = sensing_mod.with_wall_pairs(perception, model.walls.count, episode, agent, pairs.wall,
+                                                     pairs.perceived(flat))
+        else:
+            position, known = wall_perception(state.positions, model.walls, R)
+            perception = sensing_mod.with_walls(perception, position, known)
+    return sens, perception
+
+
+def _obstacle_sensing(state: SimState, model: Model, rng, t: float, obs_pos: np.ndarray, obs_vel: np.ndarray):
     s = model.scenario
     p, sens = state.positions, state.sensing
     R = s.sensing.detection_radius
@@ -140,12 +161,24 @@ def leader_stage(state: SimState, model: Model, t: float, u_form: np.ndarray) ->
     return nominal
 
 
-def avoidance_stage(state: SimState, model: Model, nominal: np.ndarray, perception):
+def avoidance_stage(state: SimState, model: Model, nominal: np.ndarray, perception, t=None):
     """``(u_obs, infeasible)`` of the model's law, which sees the current velocity where the
-    dynamics has one."""
+    dynamics has one, and which agents react: not the ``agents.non_reactive`` ones, whose push
+    is zero, nor those that have stopped moving (``failures``; ORCA takes all of the
+    responsibility toward both)."""
     velocity = model.dynamics.current_velocity(state.body)
     context = model.law_context if velocity is None else dataclasses.replace(model.law_context, velocity=velocity)
-    return model.law.push(state.positions, nominal, perception, context)
+    reactive = ~model.non_reactive
+    if t is not None:
+        reactive = reactive & ~(_per_episode(t) >= model.stop_moving_time)            # (N,) or (B, N)
+    if not reactive.all():
+        context = dataclasses.replace(context, reactive=reactive)
+    u_obs, infeasible = model.law.push(state.positions, nominal, perception, context)
+    if model.non_reactive.any():
+        u_obs = np.where(model.non_reactive[:, None], 0.0, u_obs)
+        if infeasible is not None:
+            infeasible = infeasible & ~model.non_reactive
+    return u_obs, infeasible
 
 
 def dynamics_stage(state: SimState, model: Model, t: float, desired: np.ndarray):
@@ -208,7 +241,7 @@ def step(state: SimState, model: Model, rng: np.random.Generator, *,
     comm, active, received, lost, silent, transmitting = communication_stage(state, model, rng, t, links.up)
     u_form, admitted_extra = consensus_stage(state, model, t, active, received, transmitting)
     nominal = leader_stage(state, model, t, u_form)
-    u_obs, infeasible = avoidance_stage(state, model, nominal, perception)
+    u_obs, infeasible = avoidance_stage(state, model, nominal, perception, t)
     desired = nominal + u_obs if action is None else action if replace else nominal + u_obs + action
     body, velocity = dynamics_stage(state, model, t, desired)
     nxt = SimState(k=state.k + 1, body=body, links=links, sensing=sens, comm=comm)

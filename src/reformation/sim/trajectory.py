@@ -22,6 +22,10 @@ key                 shape          meaning
 ``headings``        (T, B, N)      rad, only where the dynamics has headings (unicycle)
 ``velocities``      (T, B, N, 2)   m/s, only where the dynamics keeps a velocity
                                    (double integrator, unicycle)
+``wall_points``     (P, 2)         the walls' points, wall after wall, m (only with walls)
+``wall_first``      (W,)           the index of each wall's first point in ``wall_points``
+``wall_solid``      (W,)           bool: a polygon (solid; its ring closes implicitly)
+``wall_thickness``  (W,)           m
 ==================  =============  ==========================================================
 
 A file without ``schema_version`` was written before the schema had a number; its arrays
@@ -44,6 +48,7 @@ __all__ = ["SCHEMA_VERSION", "Trajectory", "TrajectoryRecorder"]
 
 SCHEMA_VERSION = 1
 _OPTIONAL = ("headings", "velocities")
+_WALLS = ("wall_points", "wall_first", "wall_solid", "wall_thickness")
 
 
 @dataclass(frozen=True)
@@ -67,6 +72,18 @@ class Trajectory(Mapping):
     link_of_arc: np.ndarray
     headings: np.ndarray | None = None
     velocities: np.ndarray | None = None
+    wall_points: np.ndarray | None = None
+    wall_first: np.ndarray | None = None
+    wall_solid: np.ndarray | None = None
+    wall_thickness: np.ndarray | None = None
+
+    def walls(self) -> list[tuple[np.ndarray, bool, float]]:
+        """Each wall as ``(points (P_w, 2), solid, thickness)`` (``[]``: no walls)."""
+        if self.wall_points is None:
+            return []
+        ends = [*self.wall_first[1:].tolist(), len(self.wall_points)]
+        return [(self.wall_points[a:b], bool(s), float(h))
+                for a, b, s, h in zip(self.wall_first.tolist(), ends, self.wall_solid, self.wall_thickness)]
 
     def _keys(self) -> list[str]:
         return [f.name for f in fields(self) if getattr(self, f.name) is not None]
@@ -106,7 +123,7 @@ class Trajectory(Mapping):
                 raise InputError(f"trajectory file {str(path)!r} has schema_version {version}; this reformation "
                                  f"reads up to {SCHEMA_VERSION} (upgrade reformation)")
             names = [f.name for f in fields(cls)]
-            missing = [k for k in names if k not in _OPTIONAL and k not in z.files]
+            missing = [k for k in names if k not in _OPTIONAL and k not in _WALLS and k not in z.files]
             if missing:
                 raise InputError(f"trajectory file {str(path)!r} must hold the arrays {', '.join(missing)}; "
                                  f"got only {', '.join(sorted(z.files))}")
@@ -140,5 +157,10 @@ class TrajectoryRecorder:
     def finalize(self) -> Trajectory:
         m = self.model
         arrays = {k: np.asarray(v) for k, v in self.rows.items() if v}
+        walls = getattr(m, "walls", None)
+        if walls:
+            sizes = [len(v) for v in walls.vertices]
+            arrays.update(wall_points=np.concatenate(walls.vertices), wall_first=np.cumsum([0, *sizes[:-1]]),
+                          wall_solid=np.asarray(walls.solid), wall_thickness=2.0 * walls.half_thickness)
         return Trajectory(arcs=m.arcs, offsets=m.offsets, leader=np.asarray(m.leader), link_pairs=m.link_pairs,
                           link_of_arc=m.link_of_arc, **arrays)

@@ -60,6 +60,8 @@ METRICS = (
     ("formation_restored", "restored", "share"),
     ("path_length", "path length", "m"),
     ("intervention_effort", "effort", "m"),
+    ("deadlocked_agents", "deadlocked", ""),
+    ("wall_collisions", "wall contacts", ""),
 )
 
 #: Laws always in the default set, then these if registered, in this order.
@@ -138,6 +140,8 @@ def run_metrics(scenario: Scenario) -> dict:
         "formation_restored": m["formation_restored"],
         "path_length": float(sum(m["path_length"])),
         "intervention_effort": float(sum(m["intervention_effort"])),
+        "deadlocked_agents": m["deadlocked_agents"],
+        "wall_collisions": m["wall_collisions"],
     }
 
 

@@ -62,6 +62,9 @@ __all__ = ["suite_names", "make_suite", "scenario_suite", "suite_or_scenario", "
 PAPER_NOISE_STD = 0.01
 
 _ENCOUNTER_KINDS = ("head-on", "crossing", "overtaking")
+#: The ``paper`` suite: the paper's three scenarios, in this order (their index seeds the
+#: replicates, so other built-in scenarios neither join the suite nor shift its seeds).
+PAPER_SCENARIOS = ("paper-broken", "paper-circular", "paper-linear")
 _SUITE_IDS = {"paper": 1, "encounters": 2, "crowd": 3}
 
 
@@ -116,7 +119,7 @@ def make_suite(name: str, *, seeds: int, seed: int = 0) -> list[tuple[str, int, 
     seeds = _check_int("seeds", seeds, 1)
     seed = _check_int("seed", seed, 0)
     if name == "paper":
-        return [(label, k, _paper(label, seed, k)) for label in builtin_names() for k in range(seeds)]
+        return [(label, k, _paper(label, seed, k)) for label in PAPER_SCENARIOS for k in range(seeds)]
     if name == "encounters":
         return [(label, k, _encounter(label, seed, k)) for label in _ENCOUNTER_KINDS for k in range(seeds)]
     return [("crowd", k, _crowd(seed, k)) for k in range(seeds)]
@@ -159,7 +162,7 @@ def suite_or_scenario(name: str, *, seeds: int, seed: int = 0) -> list[tuple[str
 
 
 def _paper(label: str, seed: int, index: int) -> Scenario:
-    kind = _SUITE_IDS["paper"] * 100 + builtin_names().index(label)
+    kind = _SUITE_IDS["paper"] * 100 + PAPER_SCENARIOS.index(label)
     sim_seed = _sim_seed(_rng(seed, kind, index))
     noise = PAPER_NOISE_STD if index > 0 else 0.0
     return load_scenario(label, {"sensing.noise_std": noise, "simulation.seed": sim_seed,

@@ -39,6 +39,8 @@ SUMMARY_METRICS = (
     ("final_formation_error", "m"),
     ("path_length", "m"),
     ("intervention_effort", "m"),
+    ("min_wall_clearance", "m"),
+    ("deadlocked_agents", ""),
 )
 #: The rates: (name, column, event).
 RATES = (("collision_rate", "collisions", "collisions > 0"), ("restored_rate", "formation_restored", "restored"))

@@ -204,6 +204,16 @@
         const [, py] = this.toCss(0, v); g.fillText(String(Number(v.toPrecision(6))), 2, py - 2);
       }
       g.fillText("x, y [m]", this.w - 46, 12);
+      for (const wall of this.data.walls || []) {      // walls: filled outlines, or lines
+        const q = wall.points; g.beginPath();
+        for (let i = 0; i < q.length; i += 2) {
+          const [px, py] = this.toCss(q[i], q[i + 1]);
+          if (i === 0) g.moveTo(px, py); else g.lineTo(px, py);
+        }
+        if (wall.fill) { g.closePath(); g.fillStyle = "#595959"; g.fill(); }
+        else { g.strokeStyle = "#333333"; g.lineWidth = 2.5; g.lineCap = "round"; g.stroke(); g.lineCap = "butt"; }
+      }
+      g.fillStyle = C.label;
       if (this.m) {                                    // the obstacles' whole tracks, dotted
         g.strokeStyle = C.obstacle; g.globalAlpha = 0.45; g.setLineDash([2, 3]); g.beginPath();
         const stride = Math.max(1, Math.floor(this.frames * this.m / 200000));
