@@ -231,15 +231,23 @@ def test_dense_small_formation_path_matches_arc_path(n):
 
 
 def _eq2_by_hand(xi, arcs, active, gain):
-    """eq. (2) one arc at a time, in arc order, in plain Python floats: u_i += eps (xi_j - xi_i)."""
+    """eq. (2) in plain Python floats: u_i = eps sum_j a'_ij (xi_j - xi_i), each receiver's terms
+    (0 for an arc down) added in the order np.add.reduceat adds a segment, which is also the
+    compiled engine's: the first term plus the sum of the others, left to right (fewer than 8)."""
     B, n, _ = xi.shape
-    out = [[[0.0, 0.0] for _ in range(n)] for _ in range(B)]
+    out = np.zeros((B, n, 2))
     for b in range(B):
-        for e, (i, j) in enumerate(arcs):
-            if active[b, e]:
-                for c in range(2):
-                    out[b][i][c] += float(xi[b, j, c]) - float(xi[b, i, c])
-    return gain * np.array(out)
+        for i in range(n):
+            for c in range(2):
+                terms = [(float(xi[b, j, c]) - float(xi[b, i, c])) * (1.0 if active[b, e] else 0.0)
+                         for e, (r, j) in enumerate(arcs) if r == i]
+                if terms:
+                    assert len(terms) < 9
+                    rest = 0.0
+                    for k, x in enumerate(terms[1:]):
+                        rest = x if k == 0 else rest + x
+                    out[b, i, c] = terms[0] + rest if len(terms) > 1 else terms[0]
+    return gain * out
 
 
 def _ring(n):
@@ -271,9 +279,12 @@ def test_operator_path_equals_eq2_by_hand(n, rng):
     active[2] = True                                        # episode 2: every arc up
     got = formation_velocity(pos, off, arcs, active, gain=0.3, operator=op)
     want = _eq2_by_hand(pos - off[None], arcs, active, 0.3)
-    # to rounding: the sums' order (np.add.reduceat's, or a sparse product's) is not the hand loop's;
-    # the values are O(1), so 1e-13 is a few hundred ulps of the largest term
-    np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
+    if op.dense is not None:
+        np.testing.assert_array_equal(got, want)            # the arc sums, in the order written above
+    else:
+        # to rounding: a sparse product's order is not the hand loop's; the values are O(1), so
+        # 1e-13 is a few hundred ulps of the largest term
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-13)
     np.testing.assert_array_equal(got[1, 2], [0.0, 0.0])
     all_up = formation_velocity(pos[2:], off, arcs, np.ones((1, len(arcs)), bool), gain=0.3, operator=op)
     np.testing.assert_allclose(all_up[0], want[2], rtol=0, atol=1e-13)

@@ -118,8 +118,11 @@ def _random_graph(seed: int, n: int = 6, p: float = 0.55):
     return A
 
 
+# the root (agent 1) reaches agent 2 only; agents 3 and 4 hear each other
+UNREACHED = np.array([[0, 0, 0, 0], [1, 0, 0, 0], [0, 0, 0, 1], [0, 0, 1, 0]])
+
 GRAPHS = {"paper-linear": (PAPER_LINEAR, 4), "paper-broken": (PAPER_BROKEN, 4), "cycle": (CYCLE, 0),
-          **{f"random{s}": (_random_graph(s), 0) for s in range(6)}}
+          "unreached": (UNREACHED, 0), **{f"random{s}": (_random_graph(s), 0) for s in range(6)}}
 
 
 # --- the topology report: Theorem 2 and the certificate ----------------------------------
@@ -145,6 +148,7 @@ def test_theorem2_section_and_certificate_of_the_dense_report(name):
     check_arborescences(A, root, r["certificate"], k + 1)
     text = report_text(r, name)
     assert f"  Theorem 2, n = {k}     : holds" in text.splitlines()
+    assert f"  link resilience       : {r['link_resilience']}  (counting a broken two-way link once)" in text.splitlines()
     cut_text = ", ".join(f"{j}->{i}" for i, j in r["theorem2"][1]["violating_cut"])
     assert f"  Theorem 2, n = {k + 1}     : fails (cut {cut_text})" in text.splitlines()
     for t, tree in enumerate(r["certificate"], 1):
@@ -176,6 +180,77 @@ def test_the_sparse_report_gives_the_same_theorem2_section(name):
     check_cut(A, root, r["theorem2"][1]["violating_cut"], k + 1)
     text = report_text(r, name)
     assert f"  certificate           : {k + 1} arc-disjoint walk{'' if k == 0 else 's'} to every agent" in text
+
+
+@pytest.mark.parametrize("name", GRAPHS)
+def test_the_sparse_report_agrees_with_the_dense_one(name):
+    # The arc-list report (above DENSE_REPORT_MAX_AGENTS agents) against the dense one (itself
+    # checked against enumeration above and in tests/topology/test_resilience.py), field by field;
+    # the cuts may be other minimum cuts, so they are checked as cuts.
+    A, root = GRAPHS[name]
+    dense = topology_report(A, root + 1)
+    sparse = sparse_report(len(A), [(i, j) for i, j in arcs_of(A)], root + 1)
+    for key in ("n_agents", "root", "undirected", "reaches_all", "fixed_root_resilience", "link_resilience",
+                "any_root_resilience", "step_bound_gershgorin"):
+        assert sparse[key] == dense[key], key
+    k = dense["fixed_root_resilience"]
+    if dense["reaches_all"]:
+        assert sorted(check_cut(A, root, sparse["min_cut"], k + 1)) == [a - 1 for a in sparse["cut_off"]]
+        # the link cut's cut-off: the agents the root misses once both arcs of each cut link are gone
+        gone = {(i - 1, j - 1) for a, b in sparse["min_link_cut"] for i, j in ((a, b), (b, a))}
+        missed = set(range(len(A))) - reached(len(A), [e for e in arcs_of(A) if e not in gone], root)
+        assert sparse["link_cut_off"] == sorted(a + 1 for a in missed) and missed
+    else:
+        assert sparse["min_cut"] == [] and sparse["cut_off"] == dense["cut_off"] == sparse["link_cut_off"]
+    in_neighbours = any(A[root])
+    assert any("has in-neighbours" in w for w in sparse["warnings"]) is in_neighbours
+    assert any("does not reach agents" in w for w in sparse["warnings"]) is (not dense["reaches_all"])
+    assert any("no positive gain*dt" in w for w in sparse["warnings"]) is (not dense["reaches_all"])
+    assert any("no positive gain*dt" in w for w in dense["warnings"]) is (not dense["reaches_all"])
+    if not dense["reaches_all"]:
+        assert sparse["step_bound_spectral"] == 0.0 == dense["step_bound_spectral"]
+    # the flag says whether the arc-list report has the exact bound: then it is the dense one's
+    # (to the rounding of another eigen-solver), else it is None and only Gershgorin's is given
+    if sparse["step_bound_spectral_computed"]:
+        assert sparse["step_bound_spectral"] == pytest.approx(dense["step_bound_spectral"], rel=1e-9)
+    else:
+        assert sparse["step_bound_spectral"] is None and not dense["undirected"]
+
+
+def test_analyze_topology_roots_at_agent_1_by_default():
+    from reformation.topology.report import analyze_topology
+
+    assert analyze_topology(PAPER_LINEAR) == topology_report(PAPER_LINEAR, 1)
+    assert analyze_topology(PAPER_LINEAR, root=5) == topology_report(PAPER_LINEAR, 5)
+
+
+def test_unreached_agents_by_hand():
+    r = topology_report(UNREACHED, 1)
+    assert (r["reaches_all"], r["fixed_root_resilience"], r["cut_off"], r["min_cut"]) == (False, -1, [3, 4], [])
+    assert "root 1 does not reach agents [3, 4]" in r["warnings"]
+    s = sparse_report(4, arcs_of(UNREACHED), 1)
+    assert (s["reaches_all"], s["fixed_root_resilience"], s["cut_off"]) == (False, -1, [3, 4])
+    assert "root 1 does not reach agents [3, 4]" in s["warnings"]
+
+
+def test_the_report_switches_to_the_arc_list_above_sixty_agents():
+    from reformation.topology.formats import Graph
+    from reformation.topology.report import DENSE_REPORT_MAX_AGENTS, graph_report
+
+    assert DENSE_REPORT_MAX_AGENTS == 60
+    for n, kind in ((60, None), (61, "merged-source walks")):
+        ring = [(i, (i + 1) % n) for i in range(n)] + [((i + 1) % n, i) for i in range(n)]
+        r = graph_report(Graph(n, sorted(ring)), 1)
+        assert r.get("certificate_kind") == kind
+        assert r["fixed_root_resilience"] == 1 and (len(r["certificate"]) == 2) is (kind is None)
+
+
+def test_single_agent_report_says_so():
+    r = topology_report(np.zeros((1, 1), int), 1)
+    assert r["warnings"] == ["single agent: no arcs to delete; resilience reported as 0 by convention"]
+    assert r["theorem2"] == [{"n": 0, "holds": True, "cut_condition": True, "violating_cut": None},
+                             {"n": 1, "holds": True, "cut_condition": True, "violating_cut": None}]
+    assert not any("single agent" in w for w in topology_report(np.array([[0, 0], [1, 0]]), 1)["warnings"])
 
 
 def test_topology_cli_json_carries_both_sections(capsys):

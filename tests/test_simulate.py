@@ -153,13 +153,15 @@ def test_where_episodes_merges_batch_fields_row_by_row():
     @dataclasses.dataclass(frozen=True)
     class S:
         per_episode: np.ndarray      # (B, 2)
+        count: np.ndarray            # (B,)
         shared: np.ndarray           # (2,): not per episode
         label: str
 
-    new = S(np.array([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]), np.array([7.0, 7.0]), "new")
-    old = S(np.zeros((3, 2)), np.array([0.0, 0.0]), "old")
+    new = S(np.array([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0]]), np.array([1, 2, 3]), np.array([7.0, 7.0]), "new")
+    old = S(np.zeros((3, 2)), np.zeros(3, int), np.array([0.0, 0.0]), "old")
     out = where_episodes(np.array([True, False, True]), new, old)
     np.testing.assert_array_equal(out.per_episode, [[1.0, 1.0], [0.0, 0.0], [3.0, 3.0]])
+    np.testing.assert_array_equal(out.count, [1, 0, 3])
     np.testing.assert_array_equal(out.shared, [7.0, 7.0])
     assert out.label == "new"
 
@@ -177,6 +179,18 @@ def test_an_action_is_added_to_the_command_or_replaces_it():
     np.testing.assert_allclose(nxt.positions[0], [[0.025, 0.0], [-3.0, 1.05]], rtol=0, atol=1e-15)
     _, info = step(initial_state(model), model, np.random.default_rng(0))
     np.testing.assert_array_equal(info.desired[0], [[0.0, 0.0], [2.0, -1.0]])
+    # and with an avoidance push: nominal + u_obs + a (paper-linear, the first step with a push)
+    model = build_model(load_scenario("paper-linear"))
+    state, rng = initial_state(model), np.random.default_rng(0)
+    while True:
+        nxt, info = step(state, model, rng)
+        if np.any(info.u_obs != 0):
+            break
+        state = nxt
+    a = np.full(info.u_obs.shape, 0.25)
+    _, acted = step(state, model, np.random.default_rng(0), action=a)
+    np.testing.assert_array_equal(acted.u_obs, info.u_obs)
+    np.testing.assert_array_equal(acted.desired, info.nominal + info.u_obs + a)
 
 
 @pytest.mark.parametrize("mode", ["estimate", "oracle"])
