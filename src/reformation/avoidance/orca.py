@@ -237,6 +237,24 @@ def _lp2(px, py, dx, dy, valid, radius, ox, oy, direction_opt=False, packed=Fals
     return rx, ry, fail
 
 
+def _projected(px, py, dx, dy, i, rows):
+    """RVO2's ``projLines`` of line ``i`` in the columns ``rows``: for each earlier line ``j < i``
+    the point ``(qx, qy)`` and unit direction ``(ux, uy)`` of its projection, and ``same``
+    (parallel and the same direction: no constraint), each ``(i, len(rows))``."""
+    pix, piy, dix, diy = px[i, rows], py[i, rows], dx[i, rows], dy[i, rows]
+    pjx, pjy, djx, djy = px[:i, rows], py[:i, rows], dx[:i, rows], dy[:i, rows]
+    determinant = dix * djy - diy * djx
+    parallel = np.abs(determinant) <= _EPS
+    same = parallel & (dix * djx + diy * djy > 0)
+    along = (djx * (piy - pjy) - djy * (pix - pjx)) / np.where(parallel, 1.0, determinant)
+    qx = np.where(parallel, 0.5 * (pix + pjx), pix + along * dix)
+    qy = np.where(parallel, 0.5 * (piy + pjy), piy + along * diy)
+    ex, ey = djx - dix, djy - diy
+    e_len = np.hypot(ex, ey)
+    e_len = np.where(e_len > 0, e_len, 1.0)
+    return qx, qy, ex / e_len, ey / e_len, same
+
+
 def _lp3(px, py, dx, dy, valid, begin, radius, rx, ry, hard=None):
     """RVO2 ``linearProgram3`` on line-major components; returns ``(x, y)``.
 
@@ -253,17 +271,8 @@ def _lp3(px, py, dx, dy, valid, begin, radius, rx, ry, hard=None):
         if rows.size == 0:
             continue
         pix, piy, dix, diy = px[i, rows], py[i, rows], dx[i, rows], dy[i, rows]
-        pjx, pjy, djx, djy, vj = px[:i, rows], py[:i, rows], dx[:i, rows], dy[:i, rows], valid[:i, rows]
-        determinant = dix * djy - diy * djx
-        parallel = np.abs(determinant) <= _EPS
-        same = parallel & (dix * djx + diy * djy > 0)          # same direction: no constraint
-        along = (djx * (piy - pjy) - djy * (pix - pjx)) / np.where(parallel, 1.0, determinant)
-        qx = np.where(parallel, 0.5 * (pix + pjx), pix + along * dix)
-        qy = np.where(parallel, 0.5 * (piy + pjy), piy + along * diy)
-        ex, ey = djx - dix, djy - diy
-        e_len = np.hypot(ex, ey)
-        e_len = np.where(e_len > 0, e_len, 1.0)
-        x, y, fail = _lp2(qx, qy, ex / e_len, ey / e_len, vj & ~same, radius, -diy, dix, direction_opt=True)
+        qx, qy, ux, uy, same = _projected(px, py, dx, dy, i, rows)
+        x, y, fail = _lp2(qx, qy, ux, uy, valid[:i, rows] & ~same, radius, -diy, dix, direction_opt=True)
         # fail < i "should in principle not happen" (RVO2): floating point; keep the result.
         take = fail >= i
         rx[rows[take]], ry[rows[take]] = x[take], y[take]
@@ -283,21 +292,12 @@ def _lp3_hard(px, py, dx, dy, valid, begin, radius, rx, ry, hard):
         if rows.size == 0:
             continue
         pix, piy, dix, diy = px[i, rows], py[i, rows], dx[i, rows], dy[i, rows]
-        pjx, pjy, djx, djy = px[:i, rows], py[:i, rows], dx[:i, rows], dy[:i, rows]
         soft = valid[:i, rows] & ~hard[:i, rows]
-        determinant = dix * djy - diy * djx
-        parallel = np.abs(determinant) <= _EPS
-        same = parallel & (dix * djx + diy * djy > 0)
-        along = (djx * (piy - pjy) - djy * (pix - pjx)) / np.where(parallel, 1.0, determinant)
-        qx = np.where(parallel, 0.5 * (pix + pjx), pix + along * dix)
-        qy = np.where(parallel, 0.5 * (piy + pjy), piy + along * diy)
-        ex, ey = djx - dix, djy - diy
-        e_len = np.hypot(ex, ey)
-        e_len = np.where(e_len > 0, e_len, 1.0)
+        qx, qy, ux, uy, same = _projected(px, py, dx, dy, i, rows)
         lx = np.concatenate([px[:, rows], qx])
         ly = np.concatenate([py[:, rows], qy])
-        ldx = np.concatenate([dx[:, rows], ex / e_len])
-        ldy = np.concatenate([dy[:, rows], ey / e_len])
+        ldx = np.concatenate([dx[:, rows], ux])
+        ldy = np.concatenate([dy[:, rows], uy])
         lv = np.concatenate([valid[:, rows] & hard[:, rows], soft & ~same])
         x, y, fail = _lp2(lx, ly, ldx, ldy, lv, radius, -diy, dix, direction_opt=True)
         take = fail >= lv.shape[0]                    # RVO2 keeps the last result where this LP fails

@@ -270,47 +270,67 @@ def verify_certificate(g: SparseDigraph, root: int, result: RootedConnectivity) 
     return True
 
 
-def any_root_value(g: SparseDigraph, r: int, k_r: int, *, budget: int | None = None) -> int | None:
-    """``min`` over disjoint ``X`` (holding ``r``) and ``Y`` of ``d_in(X) + d_in(Y)`` if it is
-    at most ``2 k_r`` (then it is the any-root value ``c``); ``None`` otherwise (module docstring).
-
-    Two-copy network: agent ``v`` is node ``v`` in copy 1 (the arcs of ``g`` reversed) and node
-    ``n + v`` in copy 2 (the arcs of ``g``), unit capacities, and an uncapacitated arc from
-    ``v`` to ``n + v``. Sources: ``r`` (copy 1) and the copy-2 nodes of the agents before
-    ``y_j`` in breadth-first order from ``r``; sink: ``n + y_j``. ``budget`` bounds the work
-    (agents visited by the searches, default ``50 (n + m)``): past it the answer is ``None``,
-    undecided, rather than a search that may take ``O(n m)``."""
+def _two_copy(g: SparseDigraph) -> _Residual:
+    """The two-copy network of :func:`any_root_value` as a residual graph: agent ``v`` is node
+    ``v`` in copy 1 (the arcs of ``g`` reversed) and ``n + v`` in copy 2 (the arcs of ``g``),
+    unit capacities, and an uncapacitated arc from ``v`` to ``n + v``."""
     n = g.n
     tail = np.concatenate([g.head, n + g.tail, np.arange(n)])       # copy 1 reversed, copy 2, twins
     head = np.concatenate([g.tail, n + g.head, n + np.arange(n)])
-    cap = [1] * (2 * g.m) + [_INF] * n
-    net = SparseDigraph.from_arcs(2 * n, tail, head)
-    res = _Residual(net.lists(), cap)
+    return _Residual(SparseDigraph.from_arcs(2 * n, tail, head).lists(), [1] * (2 * g.m) + [_INF] * n)
+
+
+def _root_round(g: SparseDigraph, res: _Residual, r: int, best: int, budget: int,
+                outside: list[int] = ()) -> tuple[int, int]:
+    """``(best, budget left)`` after pricing the pairs with ``r`` in ``X`` and the agents of
+    ``outside`` in neither set, each flow cut off at the running ``best``; a negative budget
+    means the round stopped undecided. Sources: ``r`` (both copies), the copy 2 of ``outside``
+    and of the agents before ``y`` in breadth-first order from ``r``; sinks: ``n + y`` and the
+    copy 1 of ``outside``."""
+    n = g.n
     order = g.bfs_order(r)
-    if len(order) < n:                                   # r misses agents: k_r = 0; the bound 0 decides nothing
+    if len(order) < n:                                   # r misses agents: take them last
         order = np.concatenate([order, np.setdiff1d(np.arange(n), order)])
     src = bytearray(2 * n)
-    src[r] = 1
-    src[n + r] = 1                                       # r is in X: its copy 2 is on the source side too
+    src[r] = src[n + r] = 1                              # r is in X: its copy 2 is on the source side too
+    skip = set(outside)
+    for p in outside:
+        src[n + p] = 1
     is_source = src.__getitem__
-    indeg = g.in_degree()
-    best = int(indeg[r] + min((int(indeg[v]) for v in range(n) if v != r), default=0))
-    budget = 50 * (n + g.m) if budget is None else budget
+    sinks = list(outside)
     for y in order.tolist():
-        if y == r:
+        if y == r or y in skip:
             continue
         found = 0
         while found < best:
-            ok, visited = res.augment(n + y, is_source)
+            ok, _ = res.augment([n + y] + sinks if sinks else n + y, is_source)
             budget -= res.last_visits
             if budget < 0:
-                return None
+                res.reset()
+                return best, budget
             if not ok:
                 break
             found += 1
         best = min(best, found)
         res.reset()
         src[n + y] = 1
+    return best, budget
+
+
+def any_root_value(g: SparseDigraph, r: int, k_r: int, *, budget: int | None = None) -> int | None:
+    """``min`` over disjoint ``X`` (holding ``r``) and ``Y`` of ``d_in(X) + d_in(Y)`` if it is
+    at most ``2 k_r`` (then it is the any-root value ``c``); ``None`` otherwise (module docstring).
+
+    Two-copy network (:func:`_two_copy`): sources ``r`` (copy 1) and the copy-2 nodes of the
+    agents before ``y_j`` in breadth-first order from ``r``; sink: ``n + y_j``. ``budget``
+    bounds the work (agents visited by the searches, default ``50 (n + m)``): past it the
+    answer is ``None``, undecided, rather than a search that may take ``O(n m)``."""
+    n = g.n
+    indeg = g.in_degree()
+    best = int(indeg[r] + min((int(indeg[v]) for v in range(n) if v != r), default=0))
+    best, left = _root_round(g, _two_copy(g), r, best, 50 * (n + g.m) if budget is None else budget)
+    if left < 0:
+        return None
     return best if best <= 2 * k_r else None
 
 
@@ -331,51 +351,25 @@ def any_root_exact(g: SparseDigraph, first: int | None = None, *, budget: int | 
     path from ``r`` into ``X`` enters ``X``), so the search stops, exact, once the best pair
     costs at most ``2 max k_r``, or when every agent has been a root."""
     n = g.n
-    indeg = g.in_degree()
-    high = int(np.sort(indeg)[:2].sum()) if n >= 2 else 0          # X = {u}, Y = {v}: the two smallest
     if n < 2:
         return 0, 0, 0
-    tail = np.concatenate([g.head, n + g.tail, np.arange(n)])
-    head = np.concatenate([g.tail, n + g.head, n + np.arange(n)])
-    net = SparseDigraph.from_arcs(2 * n, tail, head)
-    res = _Residual(net.lists(), [1] * (2 * g.m) + [_INF] * n)
+    indeg = g.in_degree()
+    best = int(np.sort(indeg)[:2].sum())                 # X = {u}, Y = {v}: the two smallest in-degrees
+    res = _two_copy(g)
     budget = max(50 * (n + g.m), 2_000_000) if budget is None else budget
     roots = np.argsort(indeg, kind="stable").tolist()
     if first is not None:
         roots.remove(first)
         roots.insert(0, first)
-    best, low = high, 0
+    low = 0
     processed: list[int] = []
-    done = bytearray(n)
     for r in roots:
         if best <= low:                                   # no pair avoiding the processed roots is cheaper
             return best, best, best
-        src = bytearray(2 * n)
-        src[r] = src[n + r] = 1
-        for p in processed:
-            src[n + p] = 1
-        is_source = src.__getitem__
-        order = g.bfs_order(r)
-        if len(order) < n:
-            order = np.concatenate([order, np.setdiff1d(np.arange(n), order)])
-        sinks_extra = list(processed)                                # their copy 1 is outside X
-        for y in order.tolist():
-            if y == r or done[y]:
-                continue
-            found = 0
-            while found < best:
-                ok, _ = res.augment([n + y] + sinks_extra, is_source)
-                budget -= res.last_visits
-                if budget < 0:                                # pairs with a processed root cost >= best,
-                    return None, min(low, best), best         # pairs avoiding them >= low
-                if not ok:
-                    break
-                found += 1
-            best = min(best, found)
-            res.reset()
-            src[n + y] = 1
+        best, budget = _root_round(g, res, r, best, budget, processed)
+        if budget < 0:                                    # pairs with a processed root cost >= best,
+            return None, min(low, best), best             # pairs avoiding them >= low
         processed.append(r)
-        done[r] = 1
         low = max(low, 2 * rooted_connectivity(g, r, certificate=False).k)
     return best, best, best
 
