@@ -74,10 +74,19 @@ def test_gilbert_elliott_stationary_loss_rate():
         st, d = deliver(st, xi, np.ones((1, e), bool), np.ones((1, 2), bool), arcs, f, rng)
         lost.append(d.lost[0])
     lost = np.array(lost)                       # (T, E)
-    assert lost.mean() == pytest.approx(0.2, abs=0.01)
-    # burstiness: P(lost at k+1 | lost at k) = 1 - b = 0.8, far above the rate 0.2
-    both = (lost[1:] & lost[:-1]).sum() / lost[:-1].sum()
-    assert both == pytest.approx(0.8, abs=0.02)
+    # Every chain starts good and steps before its first delivery, so P(bad at step t) =
+    # pi (1 - rho^t), pi = 0.2, rho = 1 - g - b = 0.75: the mean over t = 1..T is
+    # pi (1 - rho (1 - rho^T) / ((1 - rho) T)). The time average of one two-state chain has
+    # variance pi (1 - pi) (1 + rho) / ((1 - rho) T); the E arcs are independent chains.
+    T, pi, rho = 500, 0.2, 0.75
+    expected = pi * (1 - rho * (1 - rho**T) / ((1 - rho) * T))
+    sd = np.sqrt(pi * (1 - pi) * (1 + rho) / ((1 - rho) * T) / e)
+    assert abs(lost.mean() - expected) < 4 * sd             # 4 sd = 0.0095
+    # burstiness: P(lost at k+1 | lost at k) = 1 - b = 0.8, far above the rate 0.2; given the
+    # past each step out of bad is a Bernoulli(b) draw, so the ratio's sd is sqrt(0.16 / n)
+    n = lost[:-1].sum()
+    both = (lost[1:] & lost[:-1]).sum() / n
+    assert abs(both - 0.8) < 4 * np.sqrt(0.8 * 0.2 / n)    # 4 sd = 0.008 at n = 39,700
 
 
 def two_agent(**sections):
@@ -94,10 +103,13 @@ def two_agent(**sections):
 
 def test_loss_counted_apart_from_range_breaks():
     # Parked formation, every arc in range: loss never counts as a link break.
-    s = two_agent(faults={"loss_model": "bernoulli", "loss_probability": 0.5})
+    s = two_agent(faults={"loss_model": "bernoulli", "loss_probability": 0.5}, simulation={"dt": 0.05, "duration": 100.0})
     m = simulate(s, record=False).metrics
     assert m["links_broken"] == 0 and m["transient_link_breaks"] == 0 and m["arcs_down_at_end"] == 0
-    assert m["packets_lost"] > 0 and m["packet_loss_rate"] == pytest.approx(0.5, abs=0.08)
+    # one arc in range at every frame k = 0..2000 (docs/metrics.md: every frame counts): 2001 sent
+    sent = 2001
+    assert m["packet_loss_rate"] == pytest.approx(m["packets_lost"] / sent, rel=1e-15)
+    assert abs(m["packet_loss_rate"] - 0.5) < 4 * np.sqrt(0.25 / sent)   # 4 sd = 0.045
 
 
 def test_stop_moving_freezes_the_agent():

@@ -5,6 +5,8 @@ what `reformation run` gave for the built-in scenarios on 2026-12-14 (reformatio
 NumPy 2.4): recorded from the model, not tuned toward the paper.
 """
 
+import math
+
 import numpy as np
 import pytest
 
@@ -45,8 +47,8 @@ def test_paper_linear_recorded(runs):
     assert m["link_events"]["1-4"]["arc_breaks"] == 2
     assert [n > 0 for n in m["avoidance_active_steps"]] == [True, False, False, True, False]
     assert m["collisions"] == 0
-    # Recorded numbers (they guard against change: 0.21572 m, 2 arcs, 13.2 s, 10.1 s = frame 202) ...
-    assert m["min_clearance"] == pytest.approx(0.21572, abs=1e-5)
+    # Recorded numbers (they guard against change: 0.21572 m to rounding, 2 arcs, 13.2 s, 10.1 s = frame 202) ...
+    assert m["min_clearance"] == pytest.approx(0.21572181836329132, abs=1e-12)
     assert m["max_simultaneous_outage"] == 2
     assert m["recovery_time"] == pytest.approx(13.2, abs=1e-9)
     assert m["settle_time"] == pytest.approx(10.1, abs=1e-9)
@@ -64,11 +66,43 @@ def test_paper_linear_recorded(runs):
     assert m["min_clearance"] == pytest.approx(np.linalg.norm(pos[:, :, None] - obs[:, None], axis=-1).min(), rel=1e-15)
 
 
+def _hand_min_centre_distance_without_avoidance():
+    """paper-linear with law "none", by hand from the scenario file's numbers: no link leaves
+    R_c = 3 m without avoidance (asserted above: links_broken == 0), so every step is eq. (2)
+    over A for the followers and the leader's drive v_ref + 1 * (p_ref - p) (tracking gain 1),
+    p_ref moving from the leader's start at 0.1 sqrt(2) m/s toward (6, 6) from t = 30 s; Euler
+    steps of 0.05 s to 150 s; the obstacle at (5, 7) + t (-0.1, -0.1). Plain floats, no
+    reformation code."""
+    x = [[1.0, -2.0], [-2.0, 1.0], [1.0, 1.0], [-2.0, -1.0], [-1.0, -1.0]]
+    h = [[-1.5, 1.2], [-3.0, 1.2], [-1.5, -1.2], [-3.0, -1.2], [0.0, 0.0]]
+    A = [[0, 1, 1, 1, 1], [1, 0, 0, 1, 0], [1, 0, 0, 1, 1], [1, 1, 1, 0, 0], [0, 0, 0, 0, 0]]
+    lead, dt, steps = 4, 0.05, 3000
+    start, speed = list(x[lead]), math.hypot(0.1, 0.1)
+    length = math.hypot(6.0 - start[0], 6.0 - start[1])
+    d = [(6.0 - start[0]) / length, (6.0 - start[1]) / length]
+    best = math.inf
+    for k in range(steps + 1):
+        t = k * dt
+        o = [5.0 - 0.1 * t, 7.0 - 0.1 * t]
+        best = min(best, min(math.hypot(p[0] - o[0], p[1] - o[1]) for p in x))
+        if k == steps:
+            break
+        s = min(speed * max(t - 30.0, 0.0), length)
+        p_ref = [start[0] + s * d[0], start[1] + s * d[1]]
+        v_ref = [speed * d[0], speed * d[1]] if t >= 30.0 and s < length else [0.0, 0.0]
+        u = [[sum(A[i][j] * ((x[j][c] - h[j][c]) - (x[i][c] - h[i][c])) for j in range(5)) for c in range(2)]
+             for i in range(5)]
+        u[lead] = [u[lead][c] + v_ref[c] + (p_ref[c] - x[lead][c]) for c in range(2)]
+        x = [[x[i][c] + dt * u[i][c] for c in range(2)] for i in range(5)]
+    return best
+
+
 def test_paper_linear_without_avoidance_collides(runs_without_avoidance):
     # With law "none" agent 4 passes through the obstacle: closest 0.141 m < 0.2 m radius.
     m = runs_without_avoidance["paper-linear"]
     assert m["collisions"] == 1
-    assert m["min_clearance"] == pytest.approx(0.1412, abs=1e-3)
+    # against the hand loop, to rounding (its sums run in another order: 5e-13 m apart here)
+    assert m["min_clearance"] == pytest.approx(_hand_min_centre_distance_without_avoidance(), abs=1e-11)
 
 
 def test_paper_circular_recorded(runs):
@@ -78,7 +112,13 @@ def test_paper_circular_recorded(runs):
     # The leader (agent 5) and agent 3 meet the circle and avoid.
     assert [n > 0 for n in m["avoidance_active_steps"]] == [False, False, True, False, True]
     assert m["collisions"] == 0
-    assert m["min_clearance"] == pytest.approx(0.7838, abs=1e-3)
+    # Recorded (guards against change only: the avoiding run has no hand reference; the compiled
+    # engine reproduces it independently, tests/sim/test_compiled.py) to rounding, and
+    # cross-checked against the recorded trajectory by the definition of docs/metrics.md.
+    assert m["min_clearance"] == pytest.approx(0.7838087340947508, abs=1e-12)
+    tr = runs["paper-circular"].trajectory
+    pos, obs = tr["positions"][:, 0], tr["obstacles"][:, 0]
+    assert m["min_clearance"] == np.linalg.norm(pos[:, :, None] - obs[:, None], axis=-1).min()
 
 
 def test_paper_circular_head_on_heading_collides():

@@ -40,8 +40,9 @@ def test_a_one_way_arc_is_named_as_an_arc():
 
 
 def test_a_range_equal_to_the_longest_link_is_enough():
-    s = load_scenario("paper-linear", {"topology.comm_range": (1.5 ** 2 + 2.4 ** 2) ** 0.5})
-    assert s.topology.comm_range == pytest.approx(2.83, abs=0.01)
+    r = (1.5 ** 2 + 2.4 ** 2) ** 0.5                        # the longest desired link, 2.83 m
+    s = load_scenario("paper-linear", {"topology.comm_range": r})
+    assert s.topology.comm_range == r
 
 
 def test_arcs_and_python_objects_are_checked_too():
