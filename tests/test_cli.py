@@ -129,7 +129,10 @@ def test_audit_command():
     from reformation.studies.audit import approach_audit
 
     assert rows["paper"] == json.loads(json.dumps(approach_audit("paper", samples=4000, seed=0).as_row()))
-    assert 0.55 < rows["paper"]["share_increased"] < 0.68            # about the 12307 / 20000 of test_audit
+    # about the 12307 / 20000 of test_audit: two binomial shares of 4,000 and 20,000 samples,
+    # within 4 sd of their difference (sd at most that of independent samples; 4 sd = 0.034)
+    p = 12307 / 20000
+    assert abs(rows["paper"]["share_increased"] - p) < 4 * (p * (1 - p) * (1 / 4000 + 1 / 20000)) ** 0.5
     code, out, _ = run_cli("audit", "--samples", "4000")
     assert code == 0 and "counterexample (paper)" in out
 
