@@ -341,6 +341,7 @@ def test_closed_loop_sign_convention():
     assert clearance["none"] == pytest.approx(0.1, abs=1e-9)
     assert clearance["textbook"] < clearance["none"]           # docs/paper.md: steers INTO it
     assert clearance["textbook"] < 0.01
-    assert clearance["paper"] == pytest.approx(0.8015, abs=5e-3)
-    assert clearance["corrected"] == pytest.approx(0.8015, abs=5e-3)
+    # recorded to rounding (they guard against change; the bound below is the physics)
+    assert clearance["paper"] == pytest.approx(0.801483124518623, abs=1e-12)
+    assert clearance["corrected"] == clearance["paper"]
     assert clearance["paper"] > 0.79 > clearance["none"]

@@ -134,8 +134,11 @@ def test_stop_transmitting(on_loss):
     if on_loss == "drop":
         assert np.all(p[late] == p[late][0])
     else:
-        # held reference: leader's xi at the last delivered step k = 59 (t = 2.95): x = 0.2 * 2.95
-        np.testing.assert_allclose(p[-1], [0.2 * 2.95 - 1.0, 0.0], atol=1e-4)
+        # held reference: leader's xi at the last delivered step k = 59 (t = 2.95): x = 0.2 * 2.95,
+        # approached as (1 - eps dt)^k = 0.95^k from the follower's position at k = 59
+        target = np.array([0.2 * 2.95 - 1.0, 0.0])
+        np.testing.assert_allclose(p[-1] - target, 0.95 ** (len(t) - 1 - 59) * (p[59] - target), rtol=0, atol=1e-15)
+        assert np.linalg.norm(p[-1] - target) < 1e-7
     assert r.metrics["max_simultaneous_loss"] == 1
 
 

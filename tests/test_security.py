@@ -31,9 +31,9 @@ def test_open_trust_admits_the_intruder_and_is_pulled():
     assert m["intruder_links"] > 0 and m["extra_links"] >= m["intruder_links"]
     effect = intruder_effect(s)
     assert not effect["bit_identical"]
-    # Recorded from this scenario (reformation 0.1.0): agents 2-4 end about 4.28 m from
-    # where they end without the intruder.
-    assert max(effect["intruder_deviation_final"]) == pytest.approx(4.2845, abs=1e-3)
+    # Recorded from this scenario (reformation 0.1.0), to rounding: it guards against change
+    # only. Agents 2-4 end about 4.28 m from where they end without the intruder.
+    assert max(effect["intruder_deviation_final"]) == pytest.approx(4.284472326446606, abs=1e-12)
 
 
 def test_open_trust_admits_links_outside_A_even_without_intruders():

@@ -65,8 +65,12 @@ def test_leader_stops_at_goal_and_lag_without_feedforward():
     lead = r.trajectory["positions"][:, 0, 0]
     np.testing.assert_allclose(lead[-1], [4.0, 0.0], atol=1e-6)
     k = int(np.argmin(np.abs(t - 15.0)))
-    # steady-state lag of a first-order follower behind a ramp: v / eps (discrete: v dt / (1 - (1 - eps dt))) = 0.2
-    assert r.trajectory["error"][k, 0, 1] == pytest.approx(0.2, abs=1e-3)
+    # steady-state lag of a first-order follower behind a ramp: v / eps (discrete: v dt / (1 - (1 - eps dt))) = 0.2.
+    # By hand: the leader starts on its reference and stays on it (drive v + (p_ref - p)), so the
+    # follower's error e = xi_2 - xi_1 obeys e(k+1) = 0.95 e(k) - 0.01 (1, 0) from e(0) = (-2, 1):
+    # e(k) = 0.95^k (-2, 1) - 0.2 (1 - 0.95^k) (1, 0), 0.2 + 3.7e-7 m at k = 300
+    q = 0.95 ** k
+    assert r.trajectory["error"][k, 0, 1] == pytest.approx(np.hypot(-2 * q - 0.2 * (1 - q), q), abs=1e-12)
     assert r.metrics["final_formation_error"] < 1e-6
 
 

@@ -172,7 +172,9 @@ def test_the_index_finds_points_deep_inside_a_large_polygon():
     p = np.array([[5.0, 0.0], [0.0, 0.0], [0.0, 9.5], [25.0, 25.0], [30.5, 0.5], [10.5, 0.0]])
     dense, index = (wall_pairs(p, w, 1.0, method=m) for m in ("dense", "index"))
     assert dense.point.tolist() == [0, 1, 2, 4, 5]
-    np.testing.assert_allclose(dense.signed[:3], [-5.0, -10.0, -0.5], atol=1e-3)
+    # inside a regular 256-gon of circumradius 10 (apothem 10 cos(pi / 256)), on vertex rays: the
+    # nearest edge's line is at cos(pi / 256) times the distance to the circle
+    np.testing.assert_allclose(dense.signed[:3], -np.cos(np.pi / 256) * np.array([5.0, 10.0, 0.5]), rtol=0, atol=1e-12)
     for name in ("point", "wall", "segment", "signed", "surface"):
         np.testing.assert_array_equal(getattr(dense, name), getattr(index, name), err_msg=name)
     # and the last answer kept for the same points is not given for other points
