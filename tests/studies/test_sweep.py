@@ -248,6 +248,29 @@ def test_a_part_file_is_never_half_written(tmp_path):
     assert sum(pq.read_metadata(p).num_rows for p in parts) == 24
 
 
+def test_repeated_ctrl_c_until_exit_ends_with_130(tmp_path):
+    """SIGINT every 50 ms from the first part file until the process is gone: the interrupts
+    that land while the local cluster shuts down and while the interpreter exits must not
+    replace the command's 130 by Python's default SIGINT status (-2), nor add tracebacks."""
+    study = tmp_path / "study.toml"
+    study.write_text(STUDY.format(duration=150.0) + '"simulation.backend" = ["numpy"]\n')
+    out = tmp_path / "out"
+    proc = subprocess.Popen([str(BIN / "reformation"), "sweep", str(study), "--out", str(out), "--workers", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.time() + 60
+    while not _parts(out) and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.02)
+    assert proc.poll() is None, proc.communicate()
+    sent = 0
+    while proc.poll() is None and sent < 1200:
+        os.killpg(proc.pid, signal.SIGINT)
+        sent += 1
+        time.sleep(0.05)
+    _, err = proc.communicate(timeout=60)
+    assert sent > 1 and proc.returncode == 130, (sent, proc.returncode, err.decode()[-2000:])
+    assert err.decode().strip() == "reformation: interrupted"
+
+
 def test_an_interrupt_writes_the_cells_that_finished(tmp_path):
     """KeyboardInterrupt after the third cell, with nothing flushed yet: those three are written, whole."""
     def stop(cell):

@@ -34,6 +34,7 @@ import os
 import re
 import signal
 import sys
+import threading
 from contextlib import contextmanager
 
 from reformation.config.validation import InputError
@@ -141,7 +142,20 @@ def _say(message: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    """Run the command line ``argv`` (default ``sys.argv[1:]``); returns the exit status.
+
+    Called as the console command (``argv`` left out), the status is final once the command
+    has run: SIGINT is ignored from then on, while the interpreter exits (it joins threads
+    and, at the very end, puts the default handler back, which would end the process with
+    SIGINT's status instead of the command's)."""
+    try:
+        return _main(argv)
+    finally:
+        if argv is None and threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _main(argv: list[str] | None) -> int:
     with _sigterm_as_interrupt():
         try:
             try:
@@ -163,6 +177,8 @@ def main(argv: list[str] | None = None) -> int:
             _say(f"reformation: error: {_describe(exc)}")
             return EXIT_INPUT
         except KeyboardInterrupt:
+            if argv is None and threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)        # a second Ctrl-C: the same status
             _say("reformation: interrupted")
             return EXIT_INTERRUPTED
 

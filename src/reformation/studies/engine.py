@@ -87,6 +87,29 @@ def _ignoring_interrupt():
 
 
 @contextmanager
+def _deferring_interrupt():
+    """SIGINT held back while a cluster shuts down: the shutdown finishes (its threads and
+    worker processes are gone before the command returns), then the interrupt is raised as
+    ``KeyboardInterrupt``, so the command still ends with its own 130. An interrupt during the
+    shutdown otherwise left half-closed threads for the interpreter's exit to join, and a
+    ``KeyboardInterrupt`` there ends Python with its default SIGINT status."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+    if caught:
+        raise KeyboardInterrupt
+
+
+@contextmanager
 def cluster(workers: int | None = None, scheduler: str | None = None, *, quiet: bool = True):
     """A Dask client for the duration of the ``with`` block.
 
@@ -156,10 +179,12 @@ def _open(workers, scheduler, quiet):
                 client.register_plugin(_Imports(modules), name=_Imports.name)
             yield client
         finally:
-            client.close()
+            with _deferring_interrupt():
+                client.close()
     finally:
         if local is not None:
-            local.close()
+            with _deferring_interrupt():
+                local.close()
 
 
 def unordered(fn: Callable, items: Iterable, client=None, *, window: int | None = None,
