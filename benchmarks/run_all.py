@@ -1,8 +1,13 @@
-"""Run every benchmark and write docs/performance.md (tables and the machine they came from)."""
+"""Run every benchmark and write docs/performance.md (tables and the machine they came from).
+
+Only the sections written here are replaced: a section of the page under another heading
+(written by another bench, e.g. ``compare_commits.py``, ``bench_topology.py --write``) stays
+where it is."""
 
 from __future__ import annotations
 
 import sys
+import re
 from datetime import date
 from pathlib import Path
 
@@ -54,9 +59,41 @@ def main() -> None:
         bench_config.run(),
     ]
     out = Path(__file__).resolve().parents[1] / "docs" / "performance.md"
-    text = "\n".join(parts)
-    out.write_text(text)
+    text = merge(out.read_text() if out.exists() else "", "\n".join(parts))
+    tmp = out.with_suffix(".md.tmp")
+    tmp.write_text(text)
+    tmp.replace(out)
     print(text)
+
+
+def _sections(text: str) -> list[tuple[str, str]]:
+    """``(heading, text)`` for each ``## `` section, the part before the first as heading ""."""
+    cuts = [m.start() for m in re.finditer(r"^## ", text, flags=re.M)]
+    bounds = [0, *cuts, len(text)]
+    out = []
+    for a, b in zip(bounds, bounds[1:]):
+        chunk = text[a:b]
+        out.append((chunk.split("\n", 1)[0].strip() if chunk.startswith("## ") else "", chunk))
+    return out
+
+
+def merge(old: str, new: str) -> str:
+    """``new``'s sections in place of ``old``'s of the same heading; ``old``'s other sections
+    kept in their order; ``new``'s sections that ``old`` lacks after the last one kept.
+
+    >>> merge("# P\\nold\\n## A\\na\\n## X\\nx\\n", "# P\\nnew\\n## A\\nA\\n## B\\nB\\n")
+    '# P\\nnew\\n## A\\nA\\n## X\\nx\\n## B\\nB\\n'
+    """
+    fresh = dict(_sections(new))
+    used, parts = set(), []
+    for heading, chunk in _sections(old) if old else [("", "")]:
+        if heading in fresh:
+            parts.append(fresh[heading])
+            used.add(heading)
+        elif heading:
+            parts.append(chunk if chunk.endswith("\n") else chunk + "\n")
+    parts += [chunk for heading, chunk in _sections(new) if heading not in used]
+    return "".join(parts)
 
 
 if __name__ == "__main__":
