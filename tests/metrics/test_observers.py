@@ -12,7 +12,7 @@ from reformation.metrics import (BOOKKEEPING, DEFAULT_METRICS, Metric, MetricFra
 from .frames import record
 
 DEFAULT_NAMES = ("proximity", "effort", "settling", "formation_error", "link_events", "admission",
-                 "communication", "infeasible", "recovery", "walls", "deadlock")
+                 "communication", "infeasible", "recovery", "walls", "deadlock", "formations")
 
 
 # --- a user's metric: one class, one registration -------------------------------------------

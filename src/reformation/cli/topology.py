@@ -53,6 +53,25 @@ def _renumbered(names: tuple[str, ...]) -> str:
     return f"  agents                : node labels numbered in sorted order: {shown}{more}"
 
 
+def _formations_report(s, as_json: bool) -> int:
+    """The report of each formation of a scenario with several leaders, its leader the root."""
+    from reformation.core.leaders import formation_topology_reports
+    from reformation.topology.report import report_text
+
+    reports = formation_topology_reports(s)
+    if as_json:
+        print(json.dumps({"formations": reports}, indent=2))
+        return 0
+    parts = []
+    for r in reports:
+        lines = report_text(r, f"{s.name}, formation {r['formation']} (leader agent {r['leader']})").split("\n")
+        shown = ", ".join(f"{a} = agent {x}" for a, x in enumerate(r["agents"], 1))
+        lines.insert(1, f"  agents                : this formation's agents numbered from 1: {shown}")
+        parts.append("\n".join(lines))
+    print("\n\n".join(parts))
+    return 0
+
+
 def _cmd_topology(args) -> int:
     from reformation.config.scenario import builtin_names, load_scenario
     from reformation.topology.formats import read_graph
@@ -65,7 +84,9 @@ def _cmd_topology(args) -> int:
     names = None
     if args.format is None and (src in builtin_names() or src.endswith(".toml")):
         s = load_scenario(src)
-        graph, default_root, label = Graph(s.agents.count, s.formation.arc_array(), label=s.name), s.agents.leader, s.name
+        if args.root is None and len(s.agents.leaders) > 1:        # several formations: one report per leader
+            return _formations_report(s, args.json)
+        graph, default_root, label = Graph(s.agents.count, s.formation.arc_array(), label=s.name), s.agents.leader_index + 1, s.name
     else:
         if not Path(src).exists():
             raise InputError(f"{_INPUT}; got {src!r}{suggest(src, builtin_names()) if args.format is None else ''}")

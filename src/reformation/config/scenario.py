@@ -248,6 +248,31 @@ def _agent_numbers(field_name, value):
     return readonly(np.asarray(sorted(value), np.int64).reshape(-1))
 
 
+def _leaders(field_name, value):
+    """One leader (an agent number from 1), or a list of leaders, each once: several
+    formations, one per leader (docs/scenario.md, "Several formations"). A list of one is that
+    leader; held as an int, or a tuple of ints in the order given (that of the ``[[leader]]``
+    tables)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if isinstance(value, (list, tuple)):
+        if not value or not all(isinstance(v, int) and not isinstance(v, bool) for v in value):
+            raise InputError(f"{field_name} must be an agent number (from 1) or a non-empty list of them; "
+                             f"got {value!r}")
+        bad = [v for v in value if v < 1]
+        if bad:
+            raise InputError(f"{field_name} entries must be agent numbers >= 1 (numbered from 1); got {bad[0]}")
+        if len(set(value)) != len(value):
+            dup = next(v for v in value if list(value).count(v) > 1)
+            raise InputError(f"{field_name} must list each leader once; got {dup} more than once")
+        return int(value[0]) if len(value) == 1 else tuple(int(v) for v in value)
+    return number(ge=1, integer=True)(field_name, value)
+
+
+_leaders.kind, _leaders.constraint = "integer or list of integers", (
+    ">= 1, <= the number of agents; a list: several formations, each leader once")
+
+
 #: Named sets of [agents] fields; the fields a file gives override its preset's.
 #: gritsbot: Robotarium's GRITSbot (rps/robotarium_abc.py): max linear velocity 0.2 m/s, max
 #: angular velocity 2 (r / d) (0.2 / r) = 3.636 rad/s with wheel radius r = 0.016 m and
@@ -277,8 +302,10 @@ class AgentsConfig(_ArrayFields):
     offsets: np.ndarray = _fa((0, 2), float, point_array(), "formation slots Delta_i relative to the leader "
                               "(p_i* = p_leader + Delta_i; the leader's is [0, 0]), m", eq="(2)",
                               required=True, constraint="one [x, y] per agent (as positions), finite")
-    leader: int = _f(1, number(ge=1, integer=True), "leader, numbered from 1",
-                     constraint=">= 1, <= the number of agents")
+    leader: int | tuple = _f(1, _leaders, "leader, numbered from 1; a list of leaders: one formation per "
+                             "leader, each with its own [[leader]] table (docs/scenario.md, Several formations)",
+                             constraint=">= 1, <= the number of agents; a list: each leader once, one [[leader]] "
+                                        "table each")
     collision_radius: float = _f(0.1, _NONNEG, "agent-agent distance counted as a collision, and ORCA's agent "
                                                 "radius unless avoidance.radius is given, m")
     dynamics: str = _f("single_integrator", _dynamics_name,
@@ -311,6 +338,8 @@ class AgentsConfig(_ArrayFields):
 
     def __post_init__(self):
         self._hold_arrays("agents")
+        if isinstance(self.leader, (list, np.ndarray)):       # from Python: held as an int or a tuple
+            object.__setattr__(self, "leader", _leaders("agents.leader", self.leader))
         preset = PRESETS.get(self.preset, {}) if isinstance(self.preset, str) else {}
         for name, default in _DYNAMICS_DEFAULTS.items():       # not given: the preset's, else the default
             if getattr(self, name) is None:
@@ -322,7 +351,18 @@ class AgentsConfig(_ArrayFields):
 
     @property
     def leader_index(self) -> int:
-        return self.leader - 1
+        """The leader, 0-based; with several leaders, the first."""
+        return self.leaders[0] - 1
+
+    @property
+    def leaders(self) -> tuple[int, ...]:
+        """Every leader, numbered from 1, in the order given (one for a single formation)."""
+        return self.leader if isinstance(self.leader, tuple) else (self.leader,)
+
+    @property
+    def leader_indices(self) -> tuple[int, ...]:
+        """Every leader, 0-based."""
+        return tuple(v - 1 for v in self.leaders)
 
 
 @dataclass(frozen=True, eq=False)
@@ -649,7 +689,7 @@ class Scenario:
     simulation: SimulationConfig = field(default_factory=SimulationConfig)
     agents: AgentsConfig = field(default_factory=AgentsConfig)
     formation: FormationConfig = field(default_factory=FormationConfig)
-    leader: LeaderConfig = field(default_factory=LeaderConfig)
+    leader: LeaderConfig | tuple = field(default_factory=LeaderConfig)   # a tuple: one per agents.leader
     sensing: SensingConfig = field(default_factory=SensingConfig)
     avoidance: AvoidanceConfig = field(default_factory=AvoidanceConfig)
     topology: TopologyConfig = field(default_factory=TopologyConfig)
@@ -659,6 +699,12 @@ class Scenario:
     failures: tuple = ()
     intruders: tuple = ()
     walls: tuple = ()
+
+    @property
+    def leaders(self) -> tuple:
+        """The reference motion of every leader (:class:`LeaderConfig`), in the order of
+        ``agents.leaders``: ``[leader]``, or the ``[[leader]]`` tables of several formations."""
+        return self.leader if isinstance(self.leader, tuple) else (self.leader,)
 
     def adjacency_matrix(self) -> np.ndarray:
         """The dense ``(N, N)`` adjacency (``a_ij = 1``: agent j sends to agent i)."""
@@ -696,11 +742,20 @@ def parse_scenario(raw: dict, *, source: str = "scenario") -> Scenario:
             raise InputError(f"unknown key '{key}' in {source}{suggest(key, _TOP_KEYS)}")
     if raw.get("agents") is None:
         raise InputError(f"[agents] is missing: {_NEEDS_AGENTS}")
-    sections = {name: build(cls, raw.get(name), name) for name, cls in _SECTIONS.items()}
+    lead = raw.get("leader")
+    if isinstance(lead, list) and len(lead) == 1:     # one [[leader]] table: the [leader] table
+        raw, lead = {**raw, "leader": lead[0]}, lead[0]
+    sections = {name: build(cls, raw.get(name), name) for name, cls in _SECTIONS.items()
+                if not (name == "leader" and isinstance(lead, list))}
     for key in ("positions", "offsets"):
         if raw["agents"].get(key) is None:
             raise InputError(f"agents.{key} is missing: {_NEEDS_AGENTS}")
-    _check_motion(sections["leader"], "leader", raw.get("leader") or {})
+    if isinstance(lead, list):                    # [[leader]]: one table per leader (several formations)
+        sections["leader"] = tuple(build(LeaderConfig, t, f"leader[{k}]") for k, t in enumerate(lead))
+        for k, (o, t) in enumerate(zip(sections["leader"], lead)):
+            _check_motion(o, f"leader[{k}]", t)
+    else:
+        _check_motion(sections["leader"], "leader", raw.get("leader") or {})
     av = raw.get("avoidance", {})
     if not isinstance(av, dict):
         raise InputError(f"avoidance must be a table; got {av!r}")
@@ -787,7 +842,15 @@ def validate(s: Scenario) -> Scenario:
         return s
     if any(not isinstance(w, WallConfig) for w in s.walls):
         s = dataclasses.replace(s, walls=_wall_configs(s.walls))
+    if isinstance(s.leader, (list, tuple)):          # from Python: a tuple; one of them: itself
+        s = dataclasses.replace(s, leader=s.leader[0] if len(s.leader) == 1 else tuple(s.leader))
     for name in _SECTIONS:
+        if name == "leader" and isinstance(s.leader, tuple):
+            for k, ld in enumerate(s.leader):
+                if not isinstance(ld, LeaderConfig):
+                    raise InputError(f"leader[{k}] must be a LeaderConfig; got {type(ld).__name__}")
+                check(ld, f"leader[{k}]")
+            continue
         check(getattr(s, name), name)
     for key in _LISTS:
         for k, o in enumerate(getattr(s, key)):
@@ -800,7 +863,8 @@ def validate(s: Scenario) -> Scenario:
         raise InputError(f"avoidance.instance must be a {cls.__name__} (the parameters of law '{av.law}'); "
                          f"got {type(av.instance).__name__}")
     check(av.instance, "avoidance")
-    _check_motion(s.leader, "leader", None)
+    for path, ld in _leader_paths(s):
+        _check_motion(ld, path, None)
     for key in _MOVING:
         for k, o in enumerate(getattr(s, key)):
             _check_motion(o, f"{key}[{k}]", None)
@@ -895,8 +959,14 @@ def _check_together(s: Scenario) -> None:
     if len(s.agents.non_reactive) and int(s.agents.non_reactive.max()) > n:
         raise InputError(f"agents.non_reactive entries must be agent numbers between 1 and {n}; got "
                          f"{int(s.agents.non_reactive.max())}")
-    if not 1 <= s.agents.leader <= n:
-        raise InputError(f"agents.leader must be between 1 and {n}; got {s.agents.leader}")
+    for v in s.agents.leaders:
+        if not 1 <= v <= n:
+            what = "" if len(s.agents.leaders) == 1 else " entries"
+            raise InputError(f"agents.leader{what} must be between 1 and {n}; got {v}")
+    if len(s.agents.leaders) != len(s.leaders) or (len(s.agents.leaders) > 1) != isinstance(s.leader, tuple):
+        raise InputError(f"leader must be one [[leader]] table per entry of agents.leader "
+                         f"({len(s.agents.leaders)}: {list(s.agents.leaders)}); got "
+                         f"{len(s.leaders) if isinstance(s.leader, tuple) else 'one [leader] table'}")
     form = s.formation
     if form.adjacency.size and form.arcs.size:
         raise InputError("formation must give either adjacency or arcs, not both; got both "
@@ -966,25 +1036,36 @@ def _check_range(s: Scenario) -> None:
                      f"so the formation can hold its links; got {rc}")
 
 
+def _leader_paths(s: Scenario):
+    """``(path, LeaderConfig)`` of every leader: ``leader``, or ``leader[k]`` of several."""
+    if isinstance(s.leader, tuple):
+        return [(f"leader[{k}]", ld) for k, ld in enumerate(s.leader)]
+    return [("leader", s.leader)]
+
+
 def _check_leader(s: Scenario) -> None:
-    ld = s.leader
+    for (path, ld), index in zip(_leader_paths(s), s.agents.leader_indices):
+        _check_one_leader(s, path, ld, index)
+
+
+def _check_one_leader(s: Scenario, path: str, ld: LeaderConfig, index: int) -> None:
     if ld.motion == "waypoints":
         if ld.speed <= 0:
-            raise InputError(f"leader.speed must be > 0 for motion 'waypoints'; got {ld.speed}")
+            raise InputError(f"{path}.speed must be > 0 for motion 'waypoints'; got {ld.speed}")
     if ld.motion == "constant_velocity" and ld.goal is not None:
         v = np.asarray(ld.velocity)
         if not np.any(v):
-            raise InputError("leader.velocity must be nonzero when leader.goal is set; got (0.0, 0.0)")
-        start = np.asarray(s.agents.positions[s.agents.leader_index])
+            raise InputError(f"{path}.velocity must be nonzero when {path}.goal is set; got (0.0, 0.0)")
+        start = np.asarray(s.agents.positions[index])
         d = np.asarray(ld.goal) - start
         cross = abs(d[0] * v[1] - d[1] * v[0]) / np.linalg.norm(v)
         if cross > 1e-6 * max(1.0, np.linalg.norm(d)) or d @ v < 0:
             raise InputError(
-                f"leader.goal must lie on the ray from the leader's start {tuple(start.tolist())} along "
-                f"leader.velocity {ld.velocity}; got {ld.goal}")
+                f"{path}.goal must lie on the ray from the leader's start {tuple(start.tolist())} along "
+                f"{path}.velocity {ld.velocity}; got {ld.goal}")
     if ld.tracking_gain * s.simulation.dt >= 2 and not s.simulation.allow_unstable:
         raise InputError(
-            f"leader.tracking_gain * simulation.dt must be < 2 for a stable Euler step; got "
+            f"{path}.tracking_gain * simulation.dt must be < 2 for a stable Euler step; got "
             f"{ld.tracking_gain} * {s.simulation.dt} (set simulation.allow_unstable = true to run it anyway)")
 
 
@@ -1136,7 +1217,9 @@ def _check_override_key(key, law: str | None) -> None:
     top = parts[0]
     if top not in _TOP_KEYS:
         raise InputError(f"unknown key '{top}' in override '{key}'{suggest(top, _TOP_KEYS)}")
-    if top in _SECTIONS and len(parts) > 1:
+    if top == "leader" and len(parts) > 2 and parts[1].isdigit():       # [[leader]]: several formations
+        cls, name, shown, context = LeaderConfig, parts[2], f"leader[{parts[1]}].{parts[2]}", ""
+    elif top in _SECTIONS and len(parts) > 1:
         cls, name, shown, context = _SECTIONS[top], parts[1], f"{top}.{parts[1]}", ""
     elif top in _LISTS and len(parts) > 2 and parts[1].isdigit():
         cls, name, shown, context = _LISTS[top], parts[2], f"{top}[{parts[1]}].{parts[2]}", ""
@@ -1165,7 +1248,7 @@ def _switch_motions(raw: dict, overrides: dict) -> None:
         parts = _dotted(key).split(".") if isinstance(key, str) else []
         if len(parts) == 2 and parts[0] == "leader":
             tables.setdefault(("leader",), set()).add(parts[1])
-        elif len(parts) == 3 and parts[0] in ("obstacles", "intruders") and parts[1].isdigit():
+        elif len(parts) == 3 and parts[0] in ("obstacles", "intruders", "leader") and parts[1].isdigit():
             tables.setdefault((parts[0], int(parts[1])), set()).add(parts[2])
     for where, names in tables.items():
         if "motion" not in names:
@@ -1288,7 +1371,8 @@ def _tables(s: Scenario, *, plain: bool) -> dict:
 
     raw = {"name": s.name, "description": s.description}
     for name in _SECTIONS:
-        raw[name] = table(getattr(s, name))
+        value = getattr(s, name)
+        raw[name] = [table(ld) for ld in value] if isinstance(value, tuple) else table(value)
     raw["avoidance"] = {"law": s.avoidance.law, **s.avoidance.params}
     for key in _LISTS:
         if getattr(s, key):

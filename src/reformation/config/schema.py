@@ -53,7 +53,9 @@ _INTRO = {
     "simulation": "Time step, duration, seed and what is recorded.",
     "agents": "The agents: where they start, their formation slots, the leader and the robot model.",
     "formation": "The formation graph A and the consensus law, eq. (2).",
-    "leader": "The leader's reference motion, eq. (10): the paper does not give one.",
+    "leader": ("The leader's reference motion, eq. (10): the paper does not give one. With several leaders "
+               "(agents.leader a list), one [[leader]] table per leader, in the same order (Several formations, "
+               "above)."),
     "sensing": "Obstacle detection and the velocity estimate, eq. (3).",
     "avoidance": "The avoidance law, by name, and its parameters, eqs. (4)-(8) for the paper's law.",
     "topology": "Links of A that break out of range and recover, eq. (11).",
@@ -323,10 +325,27 @@ is refused (`radius` on a `linear` obstacle), and a motion's defining key must b
 file writes `static` for obstacles and `stationary` for the leader. Obstacles that
 `bounce` reflect off the `[[walls]]` (docs/walls.md).
 
+**Several formations.** `agents.leader` may list several leaders, `leader = [1, 6]`, each
+with its own reference motion: one `[[leader]]` table per leader, in the same order (the
+keys of `[leader]`). The formation graph A then has one component per leader, the agents it
+reaches along arcs of A: every agent must be reached by exactly one leader (a follower
+reached by none, or by two leaders, or a leader reached by another, is refused naming the
+agent), so no arc joins two formations and eq. (2) runs in each on its own, with the offsets
+of a formation relative to its own leader. The formation error of an agent is measured from
+its own leader; the metrics add, per formation `k`, `settle_time_formation_k`,
+`formation_restored_formation_k`, `max_simultaneous_outage_formation_k` and the others of
+docs/metrics.md; Theorem 2 is reported per leader's component (`reformation topology`, the
+run's analysis). Agents of another formation are, to every law but ORCA, moving obstacles:
+sensed as obstacles are (eq. (3) samples within `sensing.detection_radius`, or in oracle
+mode the true position and the velocity of the last step); ORCA avoids every agent already,
+reciprocally. The compiled engine runs one leader: several formations run on the NumPy
+engine (`engine_note`). Built-in example: `two-formations` (docs/walls.md). A list of one
+leader is that leader.
+
 **Overrides.** `reformation run SCENARIO --set KEY=VALUE` (and `load_scenario(...,
 overrides)`) sets a dotted key; the value is read as TOML, a bare word as a string. An item
 of an array of tables is indexed from 0, as `obstacles.0.velocity` or
-`obstacles[0].velocity`, e.g. `--set 'obstacles[0].motion=waypoints' --set
+`obstacles[0].velocity` (the `[[leader]]` tables of several formations as `leader.1.speed`), e.g. `--set 'obstacles[0].motion=waypoints' --set
 'obstacles[0].waypoints=[[1.0, 1.0]]' --set obstacles[0].speed=0.2`. Switching the law
 (`--law`, `avoidance.law`) keeps the parameters of the same family only; switching a
 motion likewise drops the keys of the old motion that the new one does not have.

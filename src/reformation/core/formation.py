@@ -165,7 +165,11 @@ def admitted_consensus_velocity(xi_self: np.ndarray, xi_others: np.ndarray, admi
     return gain * sum_by_index(flat, term, B * n).reshape(B, n, 2)
 
 
-def formation_error(positions: np.ndarray, offsets: np.ndarray, leader: int) -> np.ndarray:
-    """Per-agent error ``|p_i - p_leader - Delta_i|``, shape ``(B, N)``."""
+def formation_error(positions: np.ndarray, offsets: np.ndarray, leader) -> np.ndarray:
+    """Per-agent error ``|p_i - p_leader - Delta_i|``, shape ``(B, N)``; ``leader``: an int,
+    or ``(N,)`` each agent's own leader (several formations: measured from its own)."""
+    if np.ndim(leader):
+        leader = np.asarray(leader)
+        return norm2(positions - positions[:, leader] - (offsets - offsets[leader])[None])
     rel = positions - positions[:, leader : leader + 1] - (offsets - offsets[leader])[None]
     return norm2(rel)

@@ -9,16 +9,22 @@ before the dynamics. Actions outside ``[-max_action, max_action]`` per component
 to it (as Gymnasium's ``ClipAction`` would); ``info["clipped"]`` counts the components that
 were.
 
-Observation of agent ``i`` (a flat ``float32`` vector, ``obs_dim = 4 + 5 K + 5 M``):
+Observation of agent ``i`` (a flat ``float32`` vector, ``obs_dim = 4 + 5 K + 5 M + 3 S``):
 
-* ``e_i`` (2): its formation error, ``xi_i - xi_leader`` with ``xi = p - Delta`` (m);
+* ``e_i`` (2): its formation error, ``xi_i - xi_leader`` with ``xi = p - Delta`` (m; with
+  several formations, from its own leader);
 * ``v_i`` (2): its velocity over the last step (m/s; 0 at reset);
 * per in-neighbour ``j`` of ``i`` in A (``K`` slots, the largest in-degree, senders in
   increasing order, unused slots zero): ``p_j - p_i`` (2), ``v_j - v_i`` (2) and the link's
   state ``a'_ij(k)`` (1: up, in range; 0: down, and the relative values are then zeroed);
 * per obstacle (``M`` slots, the scenario's order): the perceived relative position
   ``\\hat p_o - p_i`` (2) and velocity ``\\hat v_o`` (2) (eq. (3) estimates, or the truth under
-  ``sensing.mode = "oracle"``), and whether it is perceived (1), zeroed when not.
+  ``sensing.mode = "oracle"``), and whether it is perceived (1), zeroed when not;
+* walls (``S`` slots, ``wall_slots``: default the number of walls, at most 4; none without
+  walls): the perceived points of the ``S`` nearest walls within the detection radius, as
+  the laws perceive them (:func:`reformation.core.walls.wall_perception`: each wall's nearest
+  surface point, exactly, at every step), nearest first (ties in the walls' order): ``q - p_i``
+  (2) and a mask (1: a wall point in this slot; 0: none, the slot zero).
 
 Reward of agent ``i`` per step (its terms in ``info``):
 
@@ -49,6 +55,7 @@ from reformation.config.validation import InputError
 __all__ = ["FormationBatch", "RewardWeights", "ACTION_MODES"]
 
 ACTION_MODES = ("correction", "velocity")
+MAX_WALL_SLOTS = 4        # the default wall slots: the number of walls, at most this
 
 
 @dataclass(frozen=True)
@@ -89,7 +96,7 @@ class FormationBatch:
 
     def __init__(self, scenario="paper-linear", batch: int = 1, *, action_mode: str = "correction",
                  max_action: float | None = None, reward=None, terminate_on_collision: bool = True,
-                 overrides: dict | None = None):
+                 overrides: dict | None = None, wall_slots: int | None = None):
         from reformation.config.scenario import with_overrides
         from reformation.sim.model import build_model
         from reformation.topology.checks import check_formation
@@ -132,7 +139,13 @@ class FormationBatch:
         for a, e in enumerate(order):                      # the rank of each arc among its receiver's
             slot[e] = a - np.searchsorted(recv[order], recv[e])
         self._arc_slot = slot
-        self.obs_dim = 4 + 5 * self.k_slots + 5 * self.n_obstacles
+        n_walls = m.walls.count if m.walls else 0
+        if wall_slots is None:
+            wall_slots = min(n_walls, MAX_WALL_SLOTS)
+        if isinstance(wall_slots, bool) or not isinstance(wall_slots, (int, np.integer)) or wall_slots < 0:
+            raise InputError(f"wall_slots must be an integer >= 0 (wall points observed per agent); got {wall_slots!r}")
+        self.wall_slots = int(wall_slots) if n_walls else 0
+        self.obs_dim = 4 + 5 * self.k_slots + 5 * self.n_obstacles + 3 * self.wall_slots
         self.steps = s.simulation.steps
         law = m.law
         self.protection = law.protection_radius if law.protection_radius is not None else s.sensing.detection_radius
@@ -165,7 +178,9 @@ class FormationBatch:
                 k=st.k, body=where_episodes(mask, fresh.body, st.body),
                 links=where_episodes(mask, fresh.links, st.links),
                 sensing=where_episodes(mask, fresh.sensing, st.sensing),
-                comm=_merge_comm(mask, fresh.comm, st.comm)), np.where(mask, 0, st.k))
+                comm=_merge_comm(mask, fresh.comm, st.comm),
+                velocity=None if st.velocity is None else np.where(mask[:, None, None], 0.0, st.velocity)),
+                np.where(mask, 0, st.k))
             self.velocity = np.where(mask[:, None, None], 0.0, self.velocity)
         self._last = self._perceive()
         return self.observe()
@@ -219,7 +234,7 @@ class FormationBatch:
         p, v = st.positions, self.velocity
         xi = p - m.offsets[None]
         out = np.zeros((B, N, self.obs_dim))
-        out[..., 0:2] = xi - xi[:, m.leader:m.leader + 1]
+        out[..., 0:2] = xi - (xi[:, m.leader_of] if m.several else xi[:, m.leader:m.leader + 1])
         out[..., 2:4] = v
         if K:
             recv, send = m.arcs[:, 0], m.arcs[:, 1]
@@ -233,10 +248,31 @@ class FormationBatch:
             out[..., 4:4 + 5 * K] = nb.reshape(B, N, 5 * K)
         if M:
             _, per = self._last
-            known = per.known[..., None]                           # (B, N, M, 1)
-            ob = np.concatenate([(per.position - p[:, :, None]) * known, per.velocity * known, known], axis=-1)
-            out[..., 4 + 5 * K:] = ob.reshape(B, N, 5 * M)
+            known = per.known[..., :M, None]                       # (B, N, M, 1); the obstacles only
+            ob = np.concatenate([(per.position[:, :, :M] - p[:, :, None]) * known, per.velocity[:, :, :M] * known,
+                                 known], axis=-1)
+            out[..., 4 + 5 * K:4 + 5 * K + 5 * M] = ob.reshape(B, N, 5 * M)
+        if self.wall_slots:
+            out[..., 4 + 5 * K + 5 * M:] = self.wall_observation(p).reshape(B, N, 3 * self.wall_slots)
         return out.astype(np.float32)
+
+    def wall_observation(self, p: np.ndarray) -> np.ndarray:
+        """``(B, N, S, 3)``: per agent, the ``S = wall_slots`` nearest perceived wall points
+        within the detection radius, nearest first: ``q - p_i`` (2) and a mask (1); empty
+        slots zero (module docstring)."""
+        from reformation.core.walls import wall_perception
+
+        S = self.wall_slots
+        q, known = wall_perception(p, self.model.walls, self.scenario.sensing.detection_radius)   # (B, N, W, 2)
+        rel = q - p[:, :, None]
+        dist = np.where(known, np.hypot(rel[..., 0], rel[..., 1]), np.inf)
+        order = np.argsort(dist, axis=-1, kind="stable")[..., :S]                               # (B, N, <=S)
+        take = np.take_along_axis(known, order, axis=-1)
+        out = np.zeros((*p.shape[:2], S, 3))
+        k = order.shape[-1]
+        out[..., :k, 0:2] = np.take_along_axis(rel, order[..., None], axis=-2) * take[..., None]
+        out[..., :k, 2] = take
+        return out
 
     def reward(self) -> tuple[np.ndarray, dict]:
         """``(reward (B, N), terms)`` of the current state (module docstring)."""
@@ -245,7 +281,7 @@ class FormationBatch:
         m, st, w = self.model, self.state, self.weights
         p = st.positions
         xi = p - m.offsets[None]
-        err = np.linalg.norm(xi - xi[:, m.leader:m.leader + 1], axis=-1)
+        err = np.linalg.norm(xi - (xi[:, m.leader_of] if m.several else xi[:, m.leader:m.leader + 1]), axis=-1)
         obs_pos, _ = self._last
         if self.n_obstacles:
             d_all = np.linalg.norm(p[:, :, None] - obs_pos[:, None], axis=-1)   # (B, N, M)
@@ -273,7 +309,7 @@ class FormationBatch:
         obs_pos, _ = self._last
         headings = st.body.headings[episode] if st.body.headings is not None else None
         t = float(np.asarray(st.k).reshape(-1)[min(episode, np.size(st.k) - 1)] * m.dt)
-        return frame_rgb(st.positions[episode], m.link_pairs, up, obs_pos[episode], leader=m.leader,
+        return frame_rgb(st.positions[episode], m.link_pairs, up, obs_pos[episode], leader=m.leader_of,
                          protection_radius=self.protection, headings=headings,
                          title=f"{self.scenario.name}  t = {t:.2f} s", size=size)
 

@@ -79,6 +79,7 @@ class MetricContext:
     deadlock_time: float = 10.0         # metrics.deadlock_time, s
     deadlock_distance: float = 0.5      # metrics.deadlock_distance, m
     deadlock_progress: float = 0.05     # metrics.deadlock_progress, m
+    formation_of: np.ndarray | None = None  # (N,) each agent's formation (several leaders); None: one formation
 
     def __post_init__(self):
         object.__setattr__(self, "obstacle_radius", np.asarray(self.obstacle_radius, float).reshape(-1))
@@ -327,7 +328,7 @@ class Metrics:
             elif sorted(keys) != sorted(flat):
                 raise ValueError(f"metric {type(obs).name!r}: keys {keys} do not match its outputs {flat}")
             order.extend(keys)
-            nullable.update(getattr(type(obs), "nullable", ()))
+            nullable.update(getattr(obs, "nullable", ()))      # the class's, or the observer's own (per run)
         t_end = (self.t if self.t is not None else 0.0) if duration is None else duration
         rows["steps"] = np.full(B, self.steps - 1, np.int64)
         rows["dt"] = np.full(B, float(self.context.dt))

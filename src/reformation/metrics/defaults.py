@@ -9,6 +9,7 @@ from reformation.metrics.communication import CommunicationLoss
 from reformation.metrics.deadlock import Deadlock
 from reformation.metrics.effort import Effort
 from reformation.metrics.formation_error import FormationError, Settling
+from reformation.metrics.formations import Formations
 from reformation.metrics.infeasible import InfeasibleSteps
 from reformation.metrics.links import LinkEvents
 from reformation.metrics.proximity import Proximity
@@ -18,7 +19,7 @@ from reformation.metrics.walls import WallProximity
 __all__ = ["DEFAULT_METRICS"]
 
 DEFAULT_METRICS = (Proximity, Effort, Settling, FormationError, LinkEvents, ExtraLinks, CommunicationLoss,
-                   InfeasibleSteps, Recovery, WallProximity, Deadlock)
+                   InfeasibleSteps, Recovery, WallProximity, Deadlock, Formations)
 
 for _cls in DEFAULT_METRICS:
     register_metric(_cls)

@@ -81,7 +81,7 @@ class Animator:
         self.link_up = ~links_down(up, np.asarray(traj["link_of_arc"], int), len(self.pairs))   # (T, L)
         self.error = np.asarray(traj["error"], float)[:, episode]
         self.headings = np.asarray(traj["headings"], float)[:, episode] if "headings" in traj else None
-        self.leader = int(traj["leader"])
+        self.leader = np.asarray(traj["leader_of"] if "leader_of" in traj else traj["leader"], int)   # (N,): several
         T, N, _ = self.pos.shape
         self.n = N
         dt = float(self.t[1] - self.t[0]) if T > 1 else 1.0
@@ -128,7 +128,7 @@ class Animator:
         self.trails, = ax.plot([], [], lw=0.6, color="0.7", zorder=1)
         self.up_lines, = ax.plot([], [], lw=lw, color="tab:blue", zorder=2, label="link up")
         self.down_lines, = ax.plot([], [], lw=lw, color="tab:red", ls="--", zorder=2, label="link down")
-        colors = np.where(np.arange(N) == self.leader, "tab:green", "tab:blue")
+        colors = np.where(np.isin(np.arange(N), self.leader), "tab:green", "tab:blue")
         self.agents = ax.scatter(self.pos[0, :, 0], self.pos[0, :, 1], c=colors, s=36 if small else max(1.0, 3000 / N),
                                  zorder=3, label="agents (leader green)")
         self.quiver = None

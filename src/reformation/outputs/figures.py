@@ -65,6 +65,11 @@ def encounter_times(traj: dict, metrics: dict) -> tuple[float, float, float]:
     down = (~up).sum(axis=1) * post
     if down.max() > 0:
         during = t[int(np.argmax(down))]
+    elif "leader_of" in traj:                                      # several formations: their closest approach
+        p, f = traj["positions"][:, 0], np.asarray(traj["leader_of"])
+        d = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1)
+        d = np.where(f[:, None] != f[None, :], d, np.inf).min(axis=(1, 2))
+        during = t[int(np.argmin(np.where(post, d, np.inf)))]
     elif traj["obstacles"].shape[2]:
         d = nearest_distance(traj["positions"][:, 0], traj["obstacles"][:, 0]).min(axis=1)   # time as the batch axis
         during = t[int(np.argmin(np.where(post, d, np.inf)))]
@@ -104,6 +109,8 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     link_of_arc = traj["link_of_arc"]
     leader = int(traj["leader"])
     n = pos.shape[1]
+    leader_of = np.asarray(traj["leader_of"], int) if "leader_of" in traj else np.full(n, leader)   # several formations
+    leaders = np.unique(leader_of)
     link_up = ~links_down(up, link_of_arc, len(pairs))
     headings = traj["headings"][:, 0] if "headings" in traj else None
     walls = walls_of(traj)
@@ -138,10 +145,10 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
             shown_up = shown_up & near
         ax.add_collection(LineCollection(segments[shown_up], color="tab:blue", lw=lw))
         ax.add_collection(LineCollection(segments[~link_up[k]], color="tab:red", lw=lw, ls="--"))
-        colors = np.where(np.arange(n) == leader, "tab:green", "tab:blue")
+        colors = np.where(np.isin(np.arange(n), leaders), "tab:green", "tab:blue")
         if swarm:                                                  # density of all agents, and a subsample drawn
             ax.hexbin(pos[k, :, 0], pos[k, :, 1], gridsize=40, cmap="Greys", mincnt=1, alpha=0.5, zorder=1)
-            pick = np.unique(np.concatenate([np.linspace(0, n - 1, SWARM_SHOWN).astype(int), [leader]]))
+            pick = np.unique(np.concatenate([np.linspace(0, n - 1, SWARM_SHOWN).astype(int), leaders]))
             ax.scatter(pos[k, pick, 0], pos[k, pick, 1], c=colors[pick], zorder=3, s=2)
         else:
             ax.scatter(pos[k, :, 0], pos[k, :, 1], c=colors, zorder=3, s=40 if small else max(1.0, 4000 / n))
@@ -171,6 +178,10 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
     fig, ax = plt.subplots(figsize=(8, 4), layout="constrained")
     ax.plot(t, err.max(axis=1), label="max over agents")
     ax.plot(t, np.sqrt((err ** 2).mean(axis=1)), label="RMS over agents")
+    if len(leaders) > 1:                                           # several formations: each one's max
+        for lead in leaders:
+            ax.plot(t, err[:, leader_of == lead].max(axis=1), lw=0.8, ls="--",
+                    label=f"max over agent {lead + 1}'s formation")
     ax.set_yscale("symlog", linthresh=1e-3)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("|p_i - p_leader - Delta_i| [m]")
@@ -181,12 +192,12 @@ def save_figures(traj: dict, metrics: dict, out_dir: Path, *, title: str = "", p
 
     # per-agent x and y error (the paper's Figs. 5(d), 6(c))
     xi = pos - np.asarray(traj["offsets"], float)[None]
-    exy = xi - xi[:, leader:leader + 1]                            # (T, N, 2)
+    exy = xi - xi[:, leader_of]                                    # (T, N, 2): from each agent's own leader
     fig, axs = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True, layout="constrained")
     for d, (ax, name) in enumerate(zip(axs, ("x", "y"))):
         if n <= LABEL_MAX:
             for a in range(n):
-                if a != leader:
+                if a not in leaders:
                     ax.plot(t, exy[:, a, d], lw=1, label=f"agent {a + 1}")
         else:
             lo_q, med, hi_q = np.percentile(exy[:, :, d], [5, 50, 95], axis=1)

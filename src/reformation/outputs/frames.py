@@ -69,7 +69,7 @@ def draw_frame(ax, positions: np.ndarray, pairs: np.ndarray, link_up: np.ndarray
         segments = positions[pairs]
         ax.add_collection(LineCollection(segments[link_up], color="tab:blue", lw=1.2))
         ax.add_collection(LineCollection(segments[~link_up], color="tab:red", lw=1.2, ls="--"))
-    colors = np.where(np.arange(n) == leader, "tab:green", "tab:blue")
+    colors = np.where(np.isin(np.arange(n), leader), "tab:green", "tab:blue")     # leader: one, or several
     ax.scatter(positions[:, 0], positions[:, 1], c=colors, s=30, zorder=3)
     if headings is not None:
         ax.quiver(positions[:, 0], positions[:, 1], np.cos(headings), np.sin(headings), angles="xy", pivot="tail",

@@ -39,7 +39,9 @@ def run_analysis(scenario: Scenario, metrics: dict) -> dict:
     """The predictions for ``scenario`` and how the run's ``metrics`` (one episode) compare."""
     s = scenario
     out = {"gain_dt": s.formation.gain * s.simulation.dt, "predicted_resilience": None}
-    if s.agents.count <= DENSE_CHECK_MAX_AGENTS:     # max-flow per agent and a dense eigen-solve
+    if len(s.agents.leaders) > 1:
+        out.update(_formations_theorem2(s, metrics))
+    elif s.agents.count <= DENSE_CHECK_MAX_AGENTS:     # max-flow per agent and a dense eigen-solve
         A, root = s.adjacency_matrix(), s.agents.leader_index
         predicted = fixed_root_resilience(A, root)
         out.update({"predicted_resilience": predicted,
@@ -50,6 +52,29 @@ def run_analysis(scenario: Scenario, metrics: dict) -> dict:
         out.update(_sparse_theorem2(s, metrics))
     if s.intruders:
         out.update(intruder_effect(s))
+    return out
+
+
+def _formations_theorem2(s: Scenario, metrics: dict) -> dict:
+    """Theorem 2 and the step bounds of several formations, each on its leader's component
+    (``formations``: one entry each, :func:`reformation.core.leaders.component_reports`);
+    the run's ``predicted_resilience`` is the smallest (any that many arc losses at once
+    leave every leader reaching its formation), the step bounds the smallest too."""
+    from reformation.core.leaders import component_reports
+
+    rows = [{k: v for k, v in r.items() if not k.startswith("_")} for r in component_reports(s, metrics)]
+    known = [r["predicted_resilience"] for r in rows if r["predicted_resilience"] is not None]
+    predicted = min(known) if known else None
+
+    def smallest(key):
+        values = [r[key] for r in rows if r[key] is not None]
+        return min(values) if values else None
+
+    out = {"predicted_resilience": predicted, "formations": rows,
+           "step_bound_gershgorin": smallest("step_bound_gershgorin"),
+           "step_bound_spectral": smallest("step_bound_spectral")}
+    if predicted is not None:
+        out["outage_exceeded_resilience"] = any(r.get("outage_exceeded_resilience", False) for r in rows)
     return out
 
 

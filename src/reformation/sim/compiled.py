@@ -93,6 +93,9 @@ def why_not_compiled(model: Model, *, batch: int, record: bool, rng=None, metric
         return f"topology.trust '{s.topology.trust}' (the compiled engine has the whitelist)"
     if model.intruders.count:
         return "intruders"
+    if model.several:
+        return (f"several formations (agents.leader = {list(s.agents.leaders)}: the compiled engine has one "
+                "leader)")
     if model.walls:
         return "walls ([[walls]]: the compiled engine has no walls)"
     odd = [k for k in set(model.obstacles.kind.tolist()) if KINDS[k] not in _TRACK_KINDS]

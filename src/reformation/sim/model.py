@@ -56,6 +56,20 @@ class Model:
     consensus: ConsensusOperator  # A for eq. (2): every arc up as one product
     walls: Walls = dataclasses.field(default_factory=no_walls)   # [[walls]]: W walls as S segments
     non_reactive: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, bool))  # (N,) agents.non_reactive
+    # several formations (agents.leader a list): leader_track has one track per leader
+    leaders: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0, np.int64))  # (L,) 0-based
+    formation_of: np.ndarray | None = None   # (N,) each agent's formation (index into leaders); None: one formation
+    rival_sensing: bool = False   # agents of other formations are perceived as moving obstacles (slots M..M+N-1)
+
+    @property
+    def several(self) -> bool:
+        """Several formations (several leaders)."""
+        return self.formation_of is not None
+
+    @property
+    def leader_of(self) -> np.ndarray | int:
+        """Each agent's leader, 0-based, ``(N,)``; the leader (an int) for one formation."""
+        return self.leader if self.formation_of is None else self.leaders[self.formation_of]
 
 
 @dataclass(frozen=True)
@@ -65,6 +79,7 @@ class SimState:
     links: LinkState
     sensing: sensing_mod.SensingState
     comm: CommState
+    velocity: np.ndarray | None = None   # (B, N, 2) of the last step: only kept for rival_sensing in oracle mode
 
     @property
     def positions(self) -> np.ndarray:
@@ -73,8 +88,13 @@ class SimState:
 
 
 def _leader_track(s: Scenario, batch: int) -> Tracks:
-    start = s.agents.positions[s.agents.leader_index]
-    ld = s.leader
+    if isinstance(s.leader, tuple):                 # several formations: one track per leader
+        return make_tracks([_leader_spec(s.agents.positions[i], ld) for i, ld in zip(s.agents.leader_indices, s.leader)],
+                           batch)
+    return make_tracks([_leader_spec(s.agents.positions[s.agents.leader_index], s.leader)], batch)
+
+
+def _leader_spec(start, ld) -> dict:
     if ld.motion == "stationary":
         spec = {"kind": "static", "origin": start}
     elif ld.motion == "constant_velocity" and ld.goal is None:
@@ -84,14 +104,15 @@ def _leader_track(s: Scenario, batch: int) -> Tracks:
                 "start_time": ld.start_time}
     else:
         spec = {"kind": "polyline", "waypoints": [start, *ld.waypoints], "speed": ld.speed, "start_time": ld.start_time}
-    return make_tracks([spec], batch)
+    return spec
 
 
-def leader_reference(s: Scenario, t: float) -> tuple[np.ndarray, np.ndarray]:
+def leader_reference(s: Scenario, t: float, formation: int = 0) -> tuple[np.ndarray, np.ndarray]:
     """The leader's reference position and velocity ``(2,)`` at time ``t`` (eq. 10's
-    ``p_ref``, ``v_ref``): where the formation is asked to be."""
+    ``p_ref``, ``v_ref``): where the formation is asked to be; ``formation``: which leader's
+    (0-based, in the order of ``agents.leader``) where there are several."""
     pos, vel = evaluate(_leader_track(s, 1), float(t))
-    return pos[0, 0], vel[0, 0]
+    return pos[0, formation], vel[0, formation]
 
 
 def _dynamics(agents) -> Dynamics:
@@ -134,6 +155,7 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
     values may carry a leading batch axis) replace the scenario's obstacle tracks."""
     s = validate(scenario)
     check_formation(s)            # the graph checks (leader reaches all, gain * dt bound): InputError
+    several = _formations(s, scenario.avoidance)
     dynamics = _dynamics(s.agents)
     walls = make_walls(s.walls)
     context = law_context(s, walls)
@@ -165,7 +187,23 @@ def build_model(scenario: Scenario, batch: int = 1, *, obstacle_specs: list | No
         consensus=consensus_operator(arcs, n),
         walls=walls,
         non_reactive=np.isin(np.arange(n), np.asarray(s.agents.non_reactive, int) - 1),
+        **several,
     )
+
+
+def _formations(s: Scenario, avoidance) -> dict:
+    """The Model fields of several formations (none for one): the leaders, each agent's
+    formation, and whether the law perceives the agents of other formations as moving
+    obstacles: every law but one that already avoids every agent (``agent_interaction``, ORCA)."""
+    if len(s.agents.leaders) == 1:
+        return {}
+    from reformation.config.registry import law_class
+    from reformation.core.leaders import formation_of
+
+    leaders = np.asarray(s.agents.leader_indices, np.int64)
+    return {"leaders": leaders,
+            "formation_of": formation_of(s.agents.count, s.formation.arc_array(), leaders, field=s.formation.field_name),
+            "rival_sensing": not law_class(s.avoidance.law).agent_interaction}
 
 
 def initial_state(model: Model, positions: np.ndarray | None = None) -> SimState:
@@ -178,9 +216,10 @@ def initial_state(model: Model, positions: np.ndarray | None = None) -> SimState
         k=0, body=model.dynamics.init(positions, None if headings is None else np.asarray(headings, float)),
         links=init_links(positions, model.arcs, comm_range=model.scenario.topology.comm_range),
         sensing=(sensing_mod.init_pair_sensing if model.pair_sensing else sensing_mod.init_sensing)(
-            B, N, model.obstacles.count),
+            B, N, model.obstacles.count + (N if model.rival_sensing else 0)),
         comm=init_comm(positions - model.offsets[None], model.arcs.shape[0],
                        delay_steps=model.scenario.faults.delay_steps),
+        velocity=np.zeros((B, N, 2)) if model.rival_sensing and model.scenario.sensing.mode == "oracle" else None,
     )
 
 

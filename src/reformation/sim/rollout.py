@@ -36,13 +36,16 @@ def metric_context(model: Model, batch: int) -> MetricContext:
         search=s.simulation.neighbor_search, n_intruders=model.intruders.count,
         adjacency=s.adjacency_matrix() if n <= DENSE_CHECK_MAX_AGENTS else None, link_pairs=model.link_pairs,
         walls=model.walls if model.walls else None, deadlock_time=s.metrics.deadlock_time,
-        deadlock_distance=s.metrics.deadlock_distance, deadlock_progress=s.metrics.deadlock_progress)
+        deadlock_distance=s.metrics.deadlock_distance, deadlock_progress=s.metrics.deadlock_progress,
+        formation_of=model.formation_of)
 
 
 def references(model: Model, t) -> np.ndarray:
     """Each agent's reference ``p_ref(t) + Delta_i - Delta_leader``: ``(1, N, 2)``, or ``(B, N, 2)``
     for per-episode times ``t`` (B,); the leader's is ``p_ref(t)``."""
-    ref_pos, _ = evaluate(model.leader_track, t)                 # (1 or B, 1, 2)
+    ref_pos, _ = evaluate(model.leader_track, t)                 # (1 or B, 1, 2); several formations: (1 or B, L, 2)
+    if model.several:                                            # each agent's own leader's reference
+        return ref_pos[:, model.formation_of] + (model.offsets - model.offsets[model.leader_of])[None]
     return ref_pos + (model.offsets - model.offsets[model.leader])[None]
 
 
@@ -76,7 +79,7 @@ def rollout(model: Model, state, rng, *, observers=(), progress: bool = False, l
         iterator = tqdm(iterator, desc=label, unit="step", leave=False, mininterval=0.5)
     for k in iterator:
         nxt, info = step(state, model, rng)
-        error = formation_error(state.positions, model.offsets, model.leader)
+        error = formation_error(state.positions, model.offsets, model.leader_of)
         for obs in observers:
             obs.update(k, state, info, error)
         if k < steps:

@@ -78,7 +78,10 @@ def sensing_stage(state: SimState, model: Model, rng, t: float, obs_pos: np.ndar
     """``(sensing state, perception)``: eq. (3) samples every ``t_s``, or the oracle; then the
     walls' nearest points within the detection radius, at rest, after the obstacles
     (:func:`reformation.core.walls.wall_perception`)."""
-    sens, perception = _obstacle_sensing(state, model, rng, t, obs_pos, obs_vel)
+    if model.rival_sensing:          # several formations: the other formations' agents are moving obstacles
+        sens, perception = _rival_sensing(state, model, rng, t, obs_pos, obs_vel)
+    else:
+        sens, perception = _obstacle_sensing(state, model, rng, t, obs_pos, obs_vel)
     if model.walls:
         R = model.scenario.sensing.detection_radius
         if isinstance(perception, sensing_mod.PairPerception):     # large swarms: the pairs, no (B, N, W) array
@@ -116,6 +119,26 @@ def _obstacle_sensing(state: SimState, model: Model, rng, t: float, obs_pos: np.
     return sens, (sensing_mod.perceive_pairs if model.pair_sensing else sensing_mod.perceive)(sens, t)
 
 
+def _rival_sensing(state: SimState, model: Model, rng, t, obs_pos: np.ndarray, obs_vel: np.ndarray):
+    """:func:`_obstacle_sensing` with every agent after the M obstacles (slot ``M + j``: agent j,
+    sensed as any obstacle: eq. (3) samples, or in oracle mode its true position and its
+    velocity over the last step), each agent's own formation masked out (never known)."""
+    p = state.positions
+    B = p.shape[0]
+    vel = state.velocity if state.velocity is not None else np.zeros_like(p)
+    pos = np.concatenate([np.broadcast_to(obs_pos, (B, *obs_pos.shape[1:])), p], axis=1)
+    vel = np.concatenate([np.broadcast_to(obs_vel, (B, *obs_vel.shape[1:])), vel], axis=1)
+    sens, perception = _obstacle_sensing(state, model, rng, t, pos, vel)
+    M, f = obs_pos.shape[1], model.formation_of
+    if isinstance(perception, sensing_mod.PairPerception):
+        keep = (perception.obstacle < M) | (f[perception.agent] != f[np.maximum(perception.obstacle - M, 0)])
+        return sens, dataclasses.replace(perception, **{name: getattr(perception, name)[keep] for name in
+                                                          ("episode", "agent", "obstacle", "position", "velocity")})
+    rival = f[:, None] != f[None, :]                                        # (N, N): j in another formation
+    known = np.concatenate([perception.known[:, :, :M], perception.known[:, :, M:] & rival[None]], axis=2)
+    return sens, dataclasses.replace(perception, known=known)
+
+
 def communication_stage(state: SimState, model: Model, rng, t: float, up: np.ndarray):
     """``(comm state, active, received, lost, silent, transmitting)``: which arcs of ``A'(k)``
     deliver, and what (``received`` ``None``: every active arc delivers ``xi_j(k)``)."""
@@ -150,6 +173,8 @@ def leader_stage(state: SimState, model: Model, t: float, u_form: np.ndarray) ->
     """The nominal velocity: ``u_form`` plus the leader's drive (and ``v_ref`` for followers
     with feed-forward). Modifies ``u_form`` in place and returns it."""
     s = model.scenario
+    if model.several:
+        return _leaders_stage(state, model, t, u_form)
     ref_pos, ref_vel = evaluate(model.leader_track, t)                  # (1, 1, 2), broadcast over B
     drive = ref_vel[:, 0] + s.leader.tracking_gain * (ref_pos[:, 0] - state.positions[:, model.leader])
     nominal = u_form
@@ -158,6 +183,21 @@ def leader_stage(state: SimState, model: Model, t: float, u_form: np.ndarray) ->
         nominal[:, model.leader] += drive - ref_vel[:, 0]
     else:
         nominal[:, model.leader] += drive
+    return nominal
+
+
+def _leaders_stage(state: SimState, model: Model, t, u_form: np.ndarray) -> np.ndarray:
+    """:func:`leader_stage` of several formations: each leader driven by its own reference
+    (``leader[k]``, its own tracking gain), each follower fed its own leader's ``v_ref``."""
+    ref_pos, ref_vel = evaluate(model.leader_track, t)                  # (1 or B, L, 2)
+    gain = np.asarray([ld.tracking_gain for ld in model.scenario.leader], float)[None, :, None]
+    drive = ref_vel + gain * (ref_pos - state.positions[:, model.leaders])
+    if model.scenario.formation.feedforward:
+        nominal = u_form + ref_vel[:, model.formation_of]
+        nominal[:, model.leaders] += drive - ref_vel
+    else:
+        nominal = u_form
+        nominal[:, model.leaders] += drive
     return nominal
 
 
@@ -244,7 +284,8 @@ def step(state: SimState, model: Model, rng: np.random.Generator, *,
     u_obs, infeasible = avoidance_stage(state, model, nominal, perception, t)
     desired = nominal + u_obs if action is None else action if replace else nominal + u_obs + action
     body, velocity = dynamics_stage(state, model, t, desired)
-    nxt = SimState(k=state.k + 1, body=body, links=links, sensing=sens, comm=comm)
+    nxt = SimState(k=state.k + 1, body=body, links=links, sensing=sens, comm=comm,
+                   velocity=None if state.velocity is None else velocity)
     info = StepInfo(t=t, obstacle_pos=obs_pos, obstacle_vel=obs_vel, up=links.up, nominal=nominal,
                     u_obs=u_obs, velocity=velocity, perception=perception, lost=lost,
                     silent=silent, admitted_extra=admitted_extra, infeasible=infeasible, desired=desired)

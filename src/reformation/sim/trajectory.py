@@ -16,7 +16,8 @@ key                 shape          meaning
 ``error``           (T, B, N)      formation error ``|p_i - p_leader - Delta_i|``, m
 ``arcs``            (E, 2)         (receiver, sender), 0-based
 ``offsets``         (N, 2)         ``Delta_i``, m
-``leader``          ()             the leader, 0-based
+``leader``          ()             the leader, 0-based (several formations: the first)
+``leader_of``       (N,)           each agent's leader, 0-based: only with several formations
 ``link_pairs``      (L, 2)         the links, ``i < j``, 0-based
 ``link_of_arc``     (E,)           the link of each arc
 ``headings``        (T, B, N)      rad, only where the dynamics has headings (unicycle)
@@ -76,6 +77,7 @@ class Trajectory(Mapping):
     wall_first: np.ndarray | None = None
     wall_solid: np.ndarray | None = None
     wall_thickness: np.ndarray | None = None
+    leader_of: np.ndarray | None = None      # (N,) each agent's leader; only with several formations
 
     def walls(self) -> list[tuple[np.ndarray, bool, float]]:
         """Each wall as ``(points (P_w, 2), solid, thickness)`` (``[]``: no walls)."""
@@ -123,7 +125,8 @@ class Trajectory(Mapping):
                 raise InputError(f"trajectory file {str(path)!r} has schema_version {version}; this reformation "
                                  f"reads up to {SCHEMA_VERSION} (upgrade reformation)")
             names = [f.name for f in fields(cls)]
-            missing = [k for k in names if k not in _OPTIONAL and k not in _WALLS and k not in z.files]
+            missing = [k for k in names if k not in _OPTIONAL and k not in _WALLS and k != "leader_of"
+                       and k not in z.files]
             if missing:
                 raise InputError(f"trajectory file {str(path)!r} must hold the arrays {', '.join(missing)}; "
                                  f"got only {', '.join(sorted(z.files))}")
@@ -162,5 +165,7 @@ class TrajectoryRecorder:
             sizes = [len(v) for v in walls.vertices]
             arrays.update(wall_points=np.concatenate(walls.vertices), wall_first=np.cumsum([0, *sizes[:-1]]),
                           wall_solid=np.asarray(walls.solid), wall_thickness=2.0 * walls.half_thickness)
+        if getattr(m, "formation_of", None) is not None:         # several formations
+            arrays["leader_of"] = np.asarray(m.leader_of)
         return Trajectory(arcs=m.arcs, offsets=m.offsets, leader=np.asarray(m.leader), link_pairs=m.link_pairs,
                           link_of_arc=m.link_of_arc, **arrays)

@@ -65,7 +65,7 @@ def parse_encounter(table, scenario: Scenario) -> tuple[dict, dict]:
     obstacle = table.get("obstacle", 1)
     if isinstance(obstacle, bool) or not isinstance(obstacle, int) or not 1 <= obstacle <= n_obs:
         raise _fail("obstacle", f"an obstacle number from 1 to {n_obs} (the scenario has {n_obs})", obstacle)
-    agent = table.get("agent", scenario.agents.leader)
+    agent = table.get("agent", scenario.agents.leader_index + 1)
     if isinstance(agent, bool) or not isinstance(agent, int) or not 1 <= agent <= n_agents:
         raise _fail("agent", f"an agent number from 1 to {n_agents}", agent)
     duration = scenario.simulation.duration
@@ -93,8 +93,13 @@ def encounter_overrides(scenario: Scenario, options: dict, values: dict) -> tupl
     from reformation.sim.model import leader_reference
 
     t_c = options["time"]
-    ref_pos, ref_vel = leader_reference(scenario, t_c)
-    i, lead = options["agent"] - 1, scenario.agents.leader - 1
+    i, f, lead = options["agent"] - 1, 0, scenario.agents.leader_index
+    if len(scenario.agents.leaders) > 1:             # several formations: the agent's own leader's reference
+        from reformation.core.leaders import components
+
+        f = next(k for k, (_, agents) in enumerate(components(scenario)) if i in agents)
+        lead = scenario.agents.leader_indices[f]
+    ref_pos, ref_vel = leader_reference(scenario, t_c, f)
     offsets = np.asarray(scenario.agents.offsets, float)
     q = ref_pos + offsets[i] - offsets[lead]
     speed = float(np.hypot(*ref_vel))

@@ -43,6 +43,10 @@ def check_formation(s: Scenario) -> dict:
         The leader does not reach every agent; or ``gain * dt`` is not below the bound and
         ``simulation.allow_unstable`` is false.
     """
+    if len(s.agents.leaders) > 1:      # several formations: one component per leader
+        from reformation.core.leaders import check_formations
+
+        return check_formations(s)
     if s.agents.count > DENSE_CHECK_MAX_AGENTS:
         return _check_sparse(s)
     from reformation.topology.resilience import (

@@ -27,7 +27,23 @@ non-empty ``X, Y`` (see :func:`reformation.topology.resilience.any_root_resilien
 two-copy network of that function with the same merged-source order: for a vertex ``r`` the
 pairs with ``r`` in ``X`` (or, by symmetry, ``Y``) cost ``min_j`` of one flow per ``y_j``; the
 pairs with ``r`` in neither set cost at least ``2 k_r``. When the first minimum is at most
-``2 k_r`` it is ``c``; otherwise the pair search of the dense routine settles it.
+``2 k_r`` it is ``c``. :func:`any_root_search` (behind :func:`any_root_exact` and the report)
+takes every root in turn until a bound decides, exactly, and compiled
+(:mod:`reformation.topology._flow_kernel`); two bounds keep its flows local:
+
+- *the quick bound.* In round ``r``, ``k_in = min d_in(X)`` over the sets ``X`` that hold
+  ``r``, miss the earlier roots and are not everything (merged sources in ``D`` reversed,
+  about one rooted connectivity's work). A pair with ``y`` in ``Y`` costs at least ``k_in +
+  maxflow_D(sources -> y)`` (the sources are agents outside ``Y``), and that flow, in ``D``
+  alone, ends a step or two from ``y``: when it reaches ``best - k_in`` the agent is settled
+  without the two-copy flow, whose paths through copy 1 must walk back to ``r`` (about ``N /
+  d_in(r)`` agents each, ``O(N^2)`` a round: 2e7 visits at N = 10,000 before, 3.6e5 now).
+- *the stopping bound.* A pair avoiding the processed roots ``P`` costs at least ``2 k_P``,
+  ``k_P = min_v maxflow(P -> v)`` by merged sources, at least every ``k_r`` of ``P``.
+
+The first upper bound is the better of the two smallest in-degrees (``X = {u}, Y = {v}``) and
+``min_v d_in(v) + d_out(v)`` (``X`` everything but ``v``, ``Y = {v}``); the search returns a
+pair that attains its value, which :func:`verify_any_root_pair` checks.
 """
 
 from __future__ import annotations
@@ -37,8 +53,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from reformation.config.validation import InputError
+
 __all__ = ["SparseDigraph", "RootedConnectivity", "rooted_connectivity", "verify_certificate", "any_root_value",
-           "any_root_exact"]
+           "any_root_exact", "any_root_search", "AnyRootSearch", "verify_any_root_pair"]
 
 _INF = 1 << 40
 
@@ -281,29 +299,106 @@ def _two_copy(g: SparseDigraph) -> _Residual:
 
 
 def _root_round(g: SparseDigraph, res: _Residual, r: int, best: int, budget: int,
-                outside: list[int] = ()) -> tuple[int, int]:
-    """``(best, budget left)`` after pricing the pairs with ``r`` in ``X`` and the agents of
-    ``outside`` in neither set, each flow cut off at the running ``best``; a negative budget
+                outside: list[int] = (), quick: _Residual | None = None, k_in: int = 0
+                ) -> tuple[int, int, list[int] | None]:
+    """``(best, budget left, side)`` after pricing the pairs with ``r`` in ``X`` and the agents
+    of ``outside`` in neither set, each flow cut off at the running ``best``; a negative budget
     means the round stopped undecided. Sources: ``r`` (both copies), the copy 2 of ``outside``
     and of the agents before ``y`` in breadth-first order from ``r``; sinks: ``n + y`` and the
-    copy 1 of ``outside``."""
+    copy 1 of ``outside``. ``side``: when ``best`` dropped, the sink side of the last drop's
+    minimum cut (the nodes of the two-copy network that still reach a sink), else ``None``.
+
+    ``quick`` (a residual graph of ``g``) and ``k_in`` (a lower bound on ``d_in(X)`` over the
+    sets ``X`` that hold ``r``, miss ``outside`` and are not everything): before the two-copy
+    flow, ``maxflow(sources -> y)`` in ``g`` (the sources are agents outside ``Y``, so it is at
+    most ``d_in(Y)``) is cut off at ``best - k_in``; when it gets there, ``y`` cannot improve
+    ``best`` and its two-copy flow is skipped."""
     n = g.n
-    order = g.bfs_order(r)
-    if len(order) < n:                                   # r misses agents: take them last
-        order = np.concatenate([order, np.setdiff1d(np.arange(n), order)])
+    order = _round_order(g, r)
     src = bytearray(2 * n)
     src[r] = src[n + r] = 1                              # r is in X: its copy 2 is on the source side too
     skip = set(outside)
     for p in outside:
         src[n + p] = 1
     is_source = src.__getitem__
+
+    def outside_y(v):                                    # the sources of the quick bound, in g
+        return src[n + v]
+
     sinks = list(outside)
+    side = None
     for y in order.tolist():
         if y == r or y in skip:
             continue
+        if quick is not None:
+            need, got = best - k_in, 0
+            while got < need:
+                ok, _ = quick.augment(y, outside_y)
+                budget -= quick.last_visits
+                if budget < 0:
+                    quick.reset()
+                    return best, budget, side
+                if not ok:
+                    break
+                got += 1
+            quick.reset()
+            if got >= need:
+                src[n + y] = 1
+                continue
+        found = 0
+        visited = None
+        while found < best:
+            ok, visited = res.augment([n + y] + sinks if sinks else n + y, is_source)
+            budget -= res.last_visits
+            if budget < 0:
+                res.reset()
+                return best, budget, side
+            if not ok:
+                break
+            found += 1
+        if found < best:
+            best, side = found, visited
+        res.reset()
+        src[n + y] = 1
+    return best, budget, side
+
+
+def _reverse_lists(lists):
+    """The CSR lists of ``D`` reversed (the same arc ids)."""
+    tail, head, out_ptr, out_arc, in_ptr, in_arc = lists
+    return head, tail, in_ptr, in_arc, out_ptr, out_arc
+
+
+def _in_order(g: SparseDigraph, r: int) -> np.ndarray:
+    """The agents in breadth-first order from ``r`` in ``D`` reversed (those that reach ``r``,
+    nearest first), the others last."""
+    order = _flow_kernel().bfs_order(g.n, np.array([r], np.int64), g.in_ptr, g.in_arc, g.tail)
+    if len(order) < g.n:
+        order = np.concatenate([order, np.setdiff1d(np.arange(g.n), order)])
+    return order
+
+
+def _flow_kernel():
+    from reformation.topology import _flow_kernel as kern
+
+    return kern
+
+
+def _in_connectivity(res: _Residual, r: int, outside, order, best: int, budget: int) -> tuple[int, int]:
+    """``(min(best, k_in), budget left)``: ``k_in = min d_in(X)`` over the sets ``X`` that hold
+    ``r``, miss ``outside`` and are not everything, ``= min d_out(W)`` over ``W = V \\ X``. In
+    ``D`` reversed (``res``), by merged sources: ``min_i maxflow(r, w_1 .. w_{i-1} -> outside,
+    w_i)`` over the other agents in ``order`` (any order is exact: a minimum ``W``'s first agent
+    in the order has the earlier ones outside it), each flow cut off at the running minimum."""
+    src = {r}
+    skip = set(outside)
+    sinks = list(outside)
+    for w in order.tolist():
+        if w == r or w in skip:
+            continue
         found = 0
         while found < best:
-            ok, _ = res.augment([n + y] + sinks if sinks else n + y, is_source)
+            ok, _ = res.augment([w] + sinks, src.__contains__)
             budget -= res.last_visits
             if budget < 0:
                 res.reset()
@@ -313,8 +408,16 @@ def _root_round(g: SparseDigraph, res: _Residual, r: int, best: int, budget: int
             found += 1
         best = min(best, found)
         res.reset()
-        src[n + y] = 1
+        src.add(w)
     return best, budget
+
+
+def _round_order(g: SparseDigraph, r: int) -> np.ndarray:
+    """The agents in breadth-first order from ``r``, those ``r`` misses last."""
+    order = g.bfs_order(r)
+    if len(order) < g.n:
+        order = np.concatenate([order, np.setdiff1d(np.arange(g.n), order)])
+    return order
 
 
 def any_root_value(g: SparseDigraph, r: int, k_r: int, *, budget: int | None = None) -> int | None:
@@ -328,50 +431,255 @@ def any_root_value(g: SparseDigraph, r: int, k_r: int, *, budget: int | None = N
     n = g.n
     indeg = g.in_degree()
     best = int(indeg[r] + min((int(indeg[v]) for v in range(n) if v != r), default=0))
-    best, left = _root_round(g, _two_copy(g), r, best, 50 * (n + g.m) if budget is None else budget)
+    best, left, _ = _root_round(g, _two_copy(g), r, best, 50 * (n + g.m) if budget is None else budget)
     if left < 0:
         return None
     return best if best <= 2 * k_r else None
 
 
-def any_root_exact(g: SparseDigraph, first: int | None = None, *, budget: int | None = None
-                   ) -> tuple[int | None, int, int]:
+@dataclass(frozen=True)
+class AnyRootSearch:
+    """The result of :func:`any_root_search`: ``c`` (``None`` when the budget ran out), the
+    bounds ``low <= c <= high`` it proved, a witness of ``high``, two disjoint non-empty agent
+    sets ``x_side`` and ``y_side`` with ``d_in(X) + d_in(Y) = high``
+    (:func:`verify_any_root_pair` checks it), the roots processed (``rounds``) and the work
+    done (``visits``, agents taken off the search queues)."""
+
+    c: int | None
+    low: int
+    high: int
+    x_side: tuple[int, ...]
+    y_side: tuple[int, ...]
+    rounds: int
+    visits: int
+
+
+#: The engines of :func:`any_root_search`.
+ANY_ROOT_ENGINES = ("compiled", "python")
+
+
+def any_root_search(g: SparseDigraph, first: int | None = None, *, budget: int | None = None,
+                    engine: str = "compiled") -> AnyRootSearch:
+    """The any-root value ``c = min {d_in(X) + d_in(Y)}`` over disjoint non-empty ``X, Y``,
+    with bounds and a witness pair (:class:`AnyRootSearch`); :func:`any_root_exact` explains
+    the search.
+
+    ``engine``: ``"compiled"`` (numba, :mod:`reformation.topology._flow_kernel`; default work
+    budget ``max(50 (n + m), 100,000,000)`` agents visited: under a minute at the slowest rate
+    measured, 2 million visits a second on a loaded two-core machine at N = 100,000) or
+    ``"python"`` (the same search step for step in pure Python, the reference; default budget
+    ``max(50 (n + m), 2,000,000)``, seconds). Both visit the same agents in the same order, so
+    with the same budget they return the same result, visits included."""
+    if engine not in ANY_ROOT_ENGINES:
+        raise InputError(f"engine must be one of {', '.join(map(repr, ANY_ROOT_ENGINES))}; got {engine!r}")
+    n = g.n
+    if first is not None and (isinstance(first, bool) or not isinstance(first, (int, np.integer))
+                              or not 0 <= first < max(n, 1)):
+        raise InputError(f"first must be an agent index between 0 and {max(n, 1) - 1}; got {first!r}")
+    if budget is not None and (isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 0):
+        raise InputError(f"budget must be an integer >= 0; got {budget!r}")
+    if n < 2:
+        return AnyRootSearch(0, 0, 0, (), (), 0, 0)
+    indeg = g.in_degree()
+    roots = np.argsort(indeg, kind="stable").tolist()
+    best = int(indeg[roots[0]] + indeg[roots[1]])        # X = {u}, Y = {v}: the two smallest in-degrees
+    x_side, y_side = (roots[0],), (roots[1],)
+    alone = indeg + g.out_degree()                       # X = all but v, Y = {v}: d_out(v) + d_in(v)
+    v = int(np.argmin(alone))
+    if alone[v] < best:
+        best, x_side, y_side = int(alone[v]), tuple(u for u in range(n) if u != v), (v,)
+    if first is not None:
+        roots.remove(int(first))
+        roots.insert(0, int(first))
+    if budget is None:
+        budget = max(50 * (n + g.m), 100_000_000 if engine == "compiled" else 2_000_000)
+    total = budget
+    search = _CompiledSearch(g) if engine == "compiled" else _PythonSearch(g)
+    low = 0
+    processed: list[int] = []
+    for r in roots:
+        if best <= low:                                   # no pair avoiding the processed roots is cheaper
+            break
+        best, budget, side = search.round(r, best, budget, processed)
+        if side is not None:
+            x_side, y_side = _pair(n, side)
+        if budget < 0:                                    # pairs with a processed root cost >= best,
+            return AnyRootSearch(None, min(low, best), best, x_side, y_side, len(processed), total - budget)
+        processed.append(r)
+        if n - len(processed) < 2:                        # no two disjoint sets avoid the processed roots
+            break
+        k_p, budget = search.merged(processed, -(-best // 2), budget)
+        if budget < 0:                                    # pairs avoiding the earlier roots cost >= low
+            return AnyRootSearch(None, min(low, best), best, x_side, y_side, len(processed), total - budget)
+        low = max(low, 2 * k_p)
+    return AnyRootSearch(best, best, best, x_side, y_side, len(processed), total - budget)
+
+
+def _pair(n: int, side) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """``(X, Y)`` from the sink side of a cut of the two-copy network: ``X`` the agents whose
+    copy 1 is on the source side, ``Y`` those whose copy 2 is on the sink side."""
+    if isinstance(side, np.ndarray):
+        t = side.astype(bool)
+    else:
+        t = np.zeros(2 * n, bool)
+        t[list(side)] = True
+    return tuple(np.flatnonzero(~t[:n]).tolist()), tuple(np.flatnonzero(t[n:]).tolist())
+
+
+def verify_any_root_pair(g: SparseDigraph, x_side, y_side, value: int) -> bool:
+    """Whether ``x_side`` and ``y_side`` are disjoint non-empty sets of agents with
+    ``d_in(X) + d_in(Y) == value``: deleting those arcs leaves two sets that nothing enters,
+    hence no spanning arborescence, so ``c <= value``."""
+    n = g.n
+    x = np.zeros(n, bool)
+    y = np.zeros(n, bool)
+    xs, ys = np.asarray(x_side, np.int64), np.asarray(y_side, np.int64)
+    if not len(xs) or not len(ys) or xs.min() < 0 or ys.min() < 0 or max(xs.max(), ys.max()) >= n:
+        return False
+    x[xs] = True
+    y[ys] = True
+    if (x & y).any() or x.sum() != len(xs) or y.sum() != len(ys):
+        return False
+    entering = int((x[g.head] & ~x[g.tail]).sum() + (y[g.head] & ~y[g.tail]).sum())
+    return entering == value
+
+
+class _PythonSearch:
+    """The rounds and the merged-source bound of :func:`any_root_search` in pure Python."""
+
+    def __init__(self, g: SparseDigraph):
+        self.g = g
+        self.res = _two_copy(g)
+        lists = g.lists()
+        self.one = _Residual(lists)
+        self.rev = _Residual(_reverse_lists(lists))
+
+    def round(self, r, best, budget, outside):
+        k_in, budget = _in_connectivity(self.rev, r, outside, _in_order(self.g, r), best, budget)
+        if budget < 0:
+            return best, budget, None
+        return _root_round(self.g, self.res, r, best, budget, outside, self.one, k_in)
+
+    def merged(self, sources, best, budget):
+        """``(min(best, k_P), budget left)``, ``k_P = min_v maxflow(P -> v)`` over the agents
+        outside ``P = sources``: by merged sources in breadth-first order from ``P``."""
+        g = self.g
+        order = _bfs_from(g, sources)
+        if len(order) < g.n:
+            return 0, budget
+        indeg = g.in_degree()
+        src = bytearray(g.n)
+        for p in sources:
+            src[p] = 1
+        best = min(best, min(int(indeg[v]) for v in order if not src[v]))
+        is_source = src.__getitem__
+        res = self.one
+        for v in order:
+            if src[v]:
+                continue
+            found = 0
+            while found < best:
+                ok, _ = res.augment(v, is_source)
+                budget -= res.last_visits
+                if budget < 0:
+                    res.reset()
+                    return best, budget
+                if not ok:
+                    break
+                found += 1
+            best = min(best, found)
+            res.reset()
+            src[v] = 1
+        return best, budget
+
+
+def _bfs_from(g: SparseDigraph, starts) -> list[int]:
+    """The agents reachable from ``starts``, breadth first (the order of
+    ``_flow_kernel.bfs_order``)."""
+    head, out_ptr, out_arc = g.head, g.out_ptr, g.out_arc
+    seen = bytearray(g.n)
+    order = []
+    for s in starts:
+        if not seen[s]:
+            seen[s] = 1
+            order.append(s)
+    i = 0
+    while i < len(order):
+        x = order[i]
+        i += 1
+        for e in out_arc[out_ptr[x]:out_ptr[x + 1]].tolist():
+            y = int(head[e])
+            if not seen[y]:
+                seen[y] = 1
+                order.append(y)
+    return order
+
+
+class _CompiledSearch:
+    """The same rounds and bound by :mod:`reformation.topology._flow_kernel`."""
+
+    def __init__(self, g: SparseDigraph):
+        from reformation.topology import _flow_kernel as kern
+
+        self.kern = kern
+        self.g = g
+        n = g.n
+        tail = np.concatenate([g.head, n + g.tail, np.arange(n)])       # as _two_copy
+        head = np.concatenate([g.tail, n + g.head, n + np.arange(n)])
+        h = SparseDigraph.from_arcs(2 * n, tail, head)
+        cap = np.concatenate([np.ones(2 * g.m, np.int64), np.full(n, _INF, np.int64)])
+        self.two = (h.tail, h.head, h.out_ptr, h.out_arc, h.in_ptr, h.in_arc, cap)
+        self.two_work = kern.work(2 * n, h.m)
+        self.one = (g.tail, g.head, g.out_ptr, g.out_arc, g.in_ptr, g.in_arc, np.ones(g.m, np.int64))
+        self.rev = (g.head, g.tail, g.in_ptr, g.in_arc, g.out_ptr, g.out_arc, self.one[-1])
+        self.one_work = kern.work(n, g.m)
+        self.side = np.zeros(2 * n, np.uint8)
+
+    def round(self, r, best, budget, outside):
+        g = self.g
+        out = np.asarray(outside, np.int64)
+        k_in, budget = self.kern.in_connectivity(g.n, r, out, _in_order(g, r), best, budget, *self.rev,
+                                                 *self.one_work)
+        if budget < 0:
+            return best, int(budget), None
+        best, budget, improved = self.kern.root_round(
+            g.n, r, _round_order(g, r).astype(np.int64), out, best, budget, k_in,
+            *self.two, *self.two_work, *self.one, *self.one_work, self.side)
+        return int(best), int(budget), self.side.copy() if improved else None
+
+    def merged(self, sources, best, budget):
+        g = self.g
+        src = np.asarray(sources, np.int64)
+        order = self.kern.bfs_order(g.n, src, g.out_ptr, g.out_arc, g.head)
+        if len(order) < g.n:
+            return 0, budget
+        rest = np.ones(g.n, bool)
+        rest[src] = False
+        best = min(best, int(g.in_degree()[rest].min()))
+        k, budget = self.kern.merged_connectivity(g.n, src, order, best, budget, *self.one, *self.one_work)
+        return int(k), int(budget)
+
+
+def any_root_exact(g: SparseDigraph, first: int | None = None, *, budget: int | None = None,
+                   engine: str = "compiled") -> tuple[int | None, int, int]:
     """``(c, low, high)``: the any-root value ``c = min {d_in(X) + d_in(Y)}`` over disjoint
     non-empty ``X, Y`` exactly, or ``None`` with bounds ``low <= c <= high`` when ``budget``
-    (agents visited by the searches, default ``max(50 (n + m), 2,000,000)``: seconds, not
-    minutes, in this pure-Python search) runs out first.
+    (agents visited by the searches; the default of :func:`any_root_search`'s ``engine``)
+    runs out first.
 
     The roots ``r_1, r_2, ...`` (``first``, then the agents by increasing in-degree) are taken
     in turn. Round ``i`` finds the cheapest pair with ``r_i`` in ``X`` (or ``Y``: the problem is
     symmetric) and ``r_1 .. r_{i-1}`` in neither set: in the two-copy network of
     :func:`any_root_value`, an earlier root's copy 2 joins the sources (it is outside ``Y``)
     and its copy 1 the sink side (it is outside ``X``). A pair that holds a processed root is
-    priced in the round of the first one it holds; a pair that holds none has ``d_in(X) >= k_r``
-    and ``d_in(Y) >= k_r`` for every processed ``r`` (``k_r`` its rooted connectivity: every
-    path from ``r`` into ``X`` enters ``X``), so the search stops, exact, once the best pair
-    costs at most ``2 max k_r``, or when every agent has been a root."""
-    n = g.n
-    if n < 2:
-        return 0, 0, 0
-    indeg = g.in_degree()
-    best = int(np.sort(indeg)[:2].sum())                 # X = {u}, Y = {v}: the two smallest in-degrees
-    res = _two_copy(g)
-    budget = max(50 * (n + g.m), 2_000_000) if budget is None else budget
-    roots = np.argsort(indeg, kind="stable").tolist()
-    if first is not None:
-        roots.remove(first)
-        roots.insert(0, first)
-    low = 0
-    processed: list[int] = []
-    for r in roots:
-        if best <= low:                                   # no pair avoiding the processed roots is cheaper
-            return best, best, best
-        best, budget = _root_round(g, res, r, best, budget, processed)
-        if budget < 0:                                    # pairs with a processed root cost >= best,
-            return None, min(low, best), best             # pairs avoiding them >= low
-        processed.append(r)
-        low = max(low, 2 * rooted_connectivity(g, r, certificate=False).k)
-    return best, best, best
+    priced in the round of the first one it holds; a pair that holds none has ``d_in(X) >= k_P``
+    and ``d_in(Y) >= k_P``, with ``k_P = min_v maxflow(P -> v)`` over the agents outside the set
+    ``P`` of processed roots (merged sources: every path from ``P`` into ``X`` enters ``X``;
+    ``k_P`` is at least every ``k_r``, ``r`` in ``P``), so the search stops, exact, once the
+    best pair costs at most ``2 k_P``, or when every agent has been a root. ``k_P`` is computed
+    cut off at half the best pair, all that the test needs."""
+    s = any_root_search(g, first, budget=budget, engine=engine)
+    return s.c, s.low, s.high
 
 
 def sparse_step_bound(g: SparseDigraph, root: int) -> tuple[float, str]:

@@ -21,7 +21,9 @@ def analyze_topology(source, *, root: int | None = None) -> dict:
     Parameters
     ----------
     source : Scenario, Graph, array_like of shape (N, N), networkx.DiGraph or networkx.Graph
-        A scenario (its ``formation`` graph; the root defaults to its leader), a
+        A scenario (its ``formation`` graph; the root defaults to its leader; with several
+        leaders and no ``root``, ``{"formations": [report, ...]}``, one per leader's component,
+        :func:`reformation.core.leaders.formation_topology_reports`), a
         :class:`~reformation.topology.formats.Graph` (:func:`~reformation.topology.formats.read_graph`),
         an adjacency matrix with ``a_ij = 1`` when agent j sends to agent i, a directed graph
         whose arc ``j -> i`` means j sends to i, or an undirected graph (each edge is both
@@ -48,6 +50,10 @@ def analyze_topology(source, *, root: int | None = None) -> dict:
 
     from reformation.config.scenario import Scenario
 
+    if isinstance(source, Scenario) and root is None and len(source.agents.leaders) > 1:
+        from reformation.core.leaders import formation_topology_reports     # several formations: one per root
+
+        return {"formations": formation_topology_reports(source)}
     if isinstance(source, Scenario):
         graph = Graph(source.agents.count, source.formation.arc_array(), label=source.name)
         return graph_report(graph, source.agents.leader if root is None else root)
@@ -81,16 +87,18 @@ def sparse_report(n: int, entries, root: int) -> dict:
     checked certificate (``certificate`` is empty; ``certificate_kind`` says
     ``"merged-source walks"`` and ``certificate_checked`` that the code verified it); the
     any-root resilience exactly when the root has no in-neighbours (it then equals the
-    fixed-root one), else by :func:`~reformation.topology.flows.any_root_exact` (the root
-    first, then every root in turn, stopping as soon as the bound decides); ``None`` with ``any_root_bounds`` ``[low, high]`` only when that
-    search runs out of its work budget; the spectral step bound by a
+    fixed-root one), else by :func:`~reformation.topology.flows.any_root_search` (compiled;
+    the root first, then every root in turn, stopping as soon as the bound decides; its
+    witness pair, two disjoint sets whose entering arcs number the value, is checked);
+    ``None`` with ``any_root_bounds`` ``[low, high]`` only when that search runs out of its
+    work budget; the spectral step bound by a
     sparse solve for a symmetric graph, ``None`` for a directed one (Gershgorin's is given).
     """
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import breadth_first_order
 
-    from reformation.topology.flows import (SparseDigraph, any_root_exact, rooted_connectivity, sparse_step_bound,
-                                            verify_certificate)
+    from reformation.topology.flows import (SparseDigraph, any_root_search, rooted_connectivity, sparse_step_bound,
+                                            verify_any_root_pair, verify_certificate)
 
     if isinstance(root, bool) or not isinstance(root, (int, np.integer)) or not 1 <= root <= n:
         raise InputError(f"root must be an agent number between 1 and {n}; got {root!r}")
@@ -127,7 +135,10 @@ def sparse_report(n: int, entries, root: int) -> dict:
                         "may differ")
         c = low = high = None
         if reach:                                        # the root first, then every root in turn
-            c, low, high = any_root_exact(g, r0)
+            search = any_root_search(g, r0)
+            if not verify_any_root_pair(g, search.x_side, search.y_side, search.high):   # pragma: no cover
+                raise RuntimeError("the any-root witness pair does not check; this is a bug")
+            c, low, high = search.c, search.low, search.high
         if c is not None:
             any_root, bounds = c - 1, None
         else:
