@@ -8,6 +8,16 @@ and, where the N x M and N x N arrays fit, through the dense reference
 (obstacles, links, sensing, consensus, law, Euler); "+ metrics" adds the online metrics of
 that step (clearance, separation, contacts, formation error, link events). Set-up is not
 counted. Peak memory is tracemalloc's peak over the timed steps (NumPy buffers included).
+
+``python benchmarks/bench_swarm.py --engine`` times the swarm engine (:mod:`reformation.sim.swarm`,
+compiled kernels, metrics fused) beside the NumPy tree path on the same scenario, each path in a
+process of its own so that its peak resident memory (``ru_maxrss``: NumPy, numba and
+everything else) is its own: N = 10,000 (M = 100), 100,000 (M = 1,000) and 1,000,000
+(M = 10,000). Wall and CPU time (``time.process_time``; the kernels run on one thread) per
+step, medians of 3 windows; the machine load (``uptime``) before and after. The set-up's graph
+checks (``reformation.topology.checks.check_formation``: a sparse Lanczos solve for the exact
+step bound, minutes at N = 100,000) are skipped in these processes: they only validate the
+scenario and change nothing in the model.
 """
 
 from __future__ import annotations
@@ -42,9 +52,10 @@ def _accumulator(model, B, N):
         search=s.simulation.neighbor_search)
 
 
-def time_steps(scenario, *, steps=10, warmup=4, repeat=3, metrics=True, batch=1):
+def time_steps(scenario, *, steps=10, warmup=4, repeat=3, metrics=True, batch=1, cpu=None):
     """Median ms per step over ``repeat`` windows of ``steps`` steps, and the peak MiB
-    (``batch`` copies of the scenario's start, perturbed by 0.1 m so they differ)."""
+    (``batch`` copies of the scenario's start, perturbed by 0.1 m so they differ); ``cpu``, a
+    list, gets the median CPU ms per step of the same windows appended."""
     model = build_model(scenario, batch)
     start = np.asarray(scenario.agents.positions, float)[None]
     state = initial_state(model, start + np.random.default_rng(1).normal(0, 0.1, (batch, *start.shape[1:])))
@@ -61,14 +72,17 @@ def time_steps(scenario, *, steps=10, warmup=4, repeat=3, metrics=True, batch=1)
 
     for _ in range(warmup):
         state = advance(state)
-    windows = []
+    windows, cpu_windows = [], []
     tracemalloc.start()
     tracemalloc.reset_peak()
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for _ in range(steps):
             state = advance(state)
         windows.append((time.perf_counter() - t0) / steps)
+        cpu_windows.append((time.process_time() - c0) / steps)
+    if cpu is not None:
+        cpu.append(float(np.median(cpu_windows)) * 1e3)
     peak = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
     return float(np.median(windows)) * 1e3, peak
@@ -125,5 +139,79 @@ def run(ns=(1000, 3000, 10000, 30000, 100000), ms=(10, 100, 1000), steps=10,
     return "\n".join(out)
 
 
+def _one(n, m, path, steps, warmup=4, repeat=3):
+    """One path of one row, in this process: ``{step, step_cpu, all, all_cpu, peak_mib}``."""
+    import json
+    import resource
+
+    import reformation.sim.model as model_module
+
+    model_module.check_formation = lambda s: {}          # validation only (see the module docstring)
+    s = lattice_swarm(n, m, duration=100.0)
+    out = {}
+    if path == "tree":
+        tree = with_overrides(s, {"simulation.neighbor_search": "tree", "simulation.backend": "numpy"})
+        for metrics in (False, True):
+            cpu = []
+            key = "all" if metrics else "step"
+            out[key], _ = time_steps(tree, steps=steps, warmup=warmup, repeat=repeat, metrics=metrics, cpu=cpu)
+            out[key + "_cpu"] = cpu[0]
+    else:
+        import numba
+
+        from reformation.sim.swarm import SwarmEpisode
+
+        numba.set_num_threads(1)                          # as simulate runs it (docs/swarms.md)
+        model = build_model(s, 1)
+        start = np.asarray(s.agents.positions, float)
+        p0 = start + np.random.default_rng(1).normal(0, 0.1, start.shape)   # as time_steps perturbs the start
+        for metrics in (False, True):
+            run = SwarmEpisode(model, p0, metrics=metrics)
+            for _ in range(warmup):
+                run.step()
+            wall, cpu = [], []
+            for _ in range(repeat):
+                t0, c0 = time.perf_counter(), time.process_time()
+                for _ in range(steps):
+                    run.step()
+                wall.append((time.perf_counter() - t0) / steps * 1e3)
+                cpu.append((time.process_time() - c0) / steps * 1e3)
+            key = "all" if metrics else "step"
+            out[key], out[key + "_cpu"] = float(np.median(wall)), float(np.median(cpu))
+    out["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps(out))
+
+
+def run_engine(rows=((10_000, 100, 10), (100_000, 1_000, 10), (1_000_000, 10_000, 5))) -> str:
+    """The swarm engine beside the NumPy tree path (see the module docstring)."""
+    import json
+    import subprocess
+
+    def uptime():
+        return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
+
+    before = uptime()
+    table_rows = []
+    for n, m, steps in rows:
+        got = {}
+        for path in ("tree", "swarm"):
+            r = subprocess.run([sys.executable, __file__, "--one", str(n), str(m), path, str(steps)],
+                               capture_output=True, text=True, check=True)
+            got[path] = json.loads(r.stdout.strip().splitlines()[-1])
+        t, w = got["tree"], got["swarm"]
+        table_rows.append([n, m, f"{t['step']:.1f} ({t['step_cpu']:.1f})", f"{t['all']:.1f} ({t['all_cpu']:.1f})",
+                           f"{w['step']:.1f} ({w['step_cpu']:.1f})", f"{w['all']:.1f} ({w['all_cpu']:.1f})",
+                           f"{t['all'] / w['all']:.1f}x", f"{t['peak_mib']:.0f}", f"{w['peak_mib']:.0f}"])
+    header = ["N", "M", "tree step [ms] (CPU)", "tree step + metrics [ms] (CPU)", "swarm step [ms] (CPU)",
+              "swarm step + metrics [ms] (CPU)", "speed-up, wall (+ metrics)", "tree peak RSS [MiB]",
+              "swarm peak RSS [MiB]"]
+    return "\n".join([f"Load before: `{before}`", "", table(header, table_rows), "", f"Load after: `{uptime()}`"])
+
+
 if __name__ == "__main__":
-    print(run())
+    if sys.argv[1:2] == ["--one"]:
+        _one(int(sys.argv[2]), int(sys.argv[3]), sys.argv[4], int(sys.argv[5]))
+    elif sys.argv[1:2] == ["--engine"]:
+        print(run_engine())
+    else:
+        print(run())

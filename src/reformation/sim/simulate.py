@@ -39,7 +39,7 @@ class SimulationResult:
     trajectory: Trajectory | dict = field(default_factory=dict)
     model: Model | None = None
     table: EpisodeTable | None = None
-    engine: str = "numpy"                 # which engine ran: "numpy" or "compiled" (simulation.backend)
+    engine: str = "numpy"                 # which engine ran: "numpy", "compiled" or "swarm" (simulation.backend)
     engine_note: str | None = None        # why the compiled engine did not run, where it did not
 
     def _get_episode_metrics(self) -> list:
@@ -104,6 +104,14 @@ def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarra
             table = simulate_compiled(model, state, rng, threads=threads)
             return SimulationResult(scenario=s, episode_metrics=None, model=model,
                                     table=table, engine="compiled")
+        from reformation.sim.compiled import MAX_AGENTS
+        if s.agents.count > MAX_AGENTS:        # a large swarm: the swarm engine where it applies (sim/swarm.py)
+            from reformation.sim.swarm import simulate_swarm, why_not_swarm
+            swarm_note = why_not_swarm(model, record=record, metrics=metrics, observers=observers)
+            if swarm_note is None:
+                return SimulationResult(scenario=s, episode_metrics=None, model=model,
+                                        table=simulate_swarm(model, state, threads=threads), engine="swarm", engine_note=note)
+            note = f"{note}; the swarm engine: {swarm_note}"
         if backend == "compiled":
             raise InputError(f"simulation.backend = 'compiled' does not cover this run: {note}; "
                              f"use 'auto' (falls back to numpy) or 'numpy'")
