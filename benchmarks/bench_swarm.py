@@ -14,10 +14,8 @@ compiled kernels, metrics fused) beside the NumPy tree path on the same scenario
 process of its own so that its peak resident memory (``ru_maxrss``: NumPy, numba and
 everything else) is its own: N = 10,000 (M = 100), 100,000 (M = 1,000) and 1,000,000
 (M = 10,000). Wall and CPU time (``time.process_time``; the kernels run on one thread) per
-step, medians of 3 windows; the machine load (``uptime``) before and after. The set-up's graph
-checks (``reformation.topology.checks.check_formation``: a sparse Lanczos solve for the exact
-step bound, minutes at N = 100,000) are skipped in these processes: they only validate the
-scenario and change nothing in the model.
+step, medians of 3 windows; the machine load (``uptime``) before and after. Set-up is not
+timed (the graph checks accept the lattice by Gershgorin's bound, without the Lanczos solve).
 """
 
 from __future__ import annotations
@@ -144,9 +142,6 @@ def _one(n, m, path, steps, warmup=4, repeat=3):
     import json
     import resource
 
-    import reformation.sim.model as model_module
-
-    model_module.check_formation = lambda s: {}          # validation only (see the module docstring)
     s = lattice_swarm(n, m, duration=100.0)
     out = {}
     if path == "tree":

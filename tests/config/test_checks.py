@@ -22,8 +22,12 @@ def test_check_formation_returns_what_it_computed():
     s = load_scenario("paper-linear")
     got = check_formation(s)
     assert got == {"step_bound": step_bound_spectral(s.formation.matrix, 4), "step_bound_kind": "spectral"}
-    swarm = lattice_swarm(1100, 0)                 # symmetric but for the leader's arcs: exact, sparse
-    got = check_formation(swarm)
+    swarm = lattice_swarm(1100, 0)                 # symmetric but for the leader's arcs
+    # gain * dt = 0.05 < 1 / 6 (in-degrees at most 6): Gershgorin's bound proves it, nothing more is computed
+    assert int(swarm.adjacency_matrix().sum(axis=1).max()) == 6
+    assert check_formation(swarm) == {"step_bound": 1 / 6, "step_bound_kind": "gershgorin"}
+    # at gain 4 (0.2 > 1 / 6) only the exact bound (sparse Lanczos) decides: stable
+    got = check_formation(load_scenario_like(swarm, {"formation.gain": 4.0}))
     assert got["step_bound_kind"] == "spectral"
     assert got["step_bound"] == pytest.approx(step_bound_spectral(swarm.adjacency_matrix(), swarm.agents.leader_index),
                                               rel=1e-9)

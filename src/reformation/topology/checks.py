@@ -34,8 +34,10 @@ def check_formation(s: Scenario) -> dict:
     -------
     dict
         ``step_bound``: the bound on ``gain * dt`` (``inf`` when nothing limits it, e.g. one
-        agent or no arcs); ``step_bound_kind``: ``"spectral"`` (exact, up to
-        ``DENSE_CHECK_MAX_AGENTS`` agents) or ``"gershgorin"`` (sufficient, above).
+        agent or no arcs); ``step_bound_kind``: ``"spectral"`` (exact: up to
+        ``DENSE_CHECK_MAX_AGENTS`` agents, and above for a symmetric graph whose step
+        Gershgorin's bound does not already prove stable) or ``"gershgorin"`` (sufficient:
+        above, when ``gain * dt < 1 / max in-degree``, or for a directed graph).
 
     Raises
     ------
@@ -73,7 +75,9 @@ def check_formation(s: Scenario) -> dict:
 
 def _check_sparse(s: Scenario) -> dict:
     """The checks for a large swarm, on the arc list: reachability by breadth-first search,
-    and the step bound of :func:`reformation.topology.flows.sparse_step_bound`: exact
+    and, unless Gershgorin's sufficient bound below already holds (then nothing more is
+    computed: the exact bound can only be larger), the step bound of
+    :func:`reformation.topology.flows.sparse_step_bound`: exact
     (``2 / lambda_max``, a sparse Lanczos solve) for a symmetric graph, Gershgorin's
     sufficient ``gain * dt < 1 / d_max`` (``d_max`` the largest in-degree) for a directed one:
     every eigenvalue of the Laplacian lies in a disc of centre and radius ``d_i``, which
@@ -95,6 +99,11 @@ def _check_sparse(s: Scenario) -> dict:
     h = s.formation.gain * s.simulation.dt
     from reformation.topology.flows import SparseDigraph, sparse_step_bound
 
+    d_max = int(np.bincount(arcs[:, 0], minlength=n).max()) if len(arcs) else 0
+    if d_max > 0 and h < 1.0 / d_max:
+        # Gershgorin's sufficient bound already proves the step stable: the exact bound (a
+        # Lanczos solve, minutes at 100,000 agents) could only be larger, so it is not computed
+        return {"step_bound": 1.0 / d_max, "step_bound_kind": "gershgorin"}
     bound, kind = sparse_step_bound(SparseDigraph.from_entries(n, arcs), root)
     if not h < bound and not s.simulation.allow_unstable:
         what = ("exact spectral bound 2 / lambda_max, sparse Lanczos solve" if kind == "spectral" else
