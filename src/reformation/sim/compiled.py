@@ -128,8 +128,9 @@ def why_not_compiled(model: Model, *, batch: int, record: bool, rng=None, metric
 def engine_of(scenario, batch: int, *, record: bool = False, own_streams: bool = True) -> tuple[str, str | None]:
     """``(engine, note)``: the engine :func:`reformation.sim.simulate` runs ``batch`` episodes
     of ``scenario`` on (``own_streams``: one generator per episode, as
-    :func:`~reformation.studies.episodes.simulate_episodes` gives), and why not the compiled
-    one (``None`` where it runs)."""
+    :func:`~reformation.studies.episodes.simulate_episodes` gives: ``"compiled"``, ``"swarm"``
+    or ``"numpy"``), and why not the compiled one (``None`` where it runs), as
+    :func:`reformation.sim.simulate` gives them in ``result.engine`` and ``result.engine_note``."""
     from reformation.sim.model import build_model
 
     if scenario.simulation.backend == "numpy":
@@ -140,7 +141,16 @@ def engine_of(scenario, batch: int, *, record: bool = False, own_streams: bool =
         generators = ()
 
     note = why_not_compiled(model, batch=batch, record=record, rng=_Streams() if own_streams else None)
-    return ("numpy", note) if note else ("compiled", None)
+    if note is None:
+        return "compiled", None
+    if scenario.agents.count > MAX_AGENTS:         # as simulate: a large swarm on the swarm engine where it applies
+        from reformation.sim.swarm import why_not_swarm
+
+        swarm_note = why_not_swarm(model, record=record)
+        if swarm_note is None:
+            return "swarm", note
+        note = f"{note}; the swarm engine: {swarm_note}"
+    return "numpy", note
 
 
 def pack(model: Model) -> tuple[np.ndarray, np.ndarray]:
