@@ -49,9 +49,10 @@ def main() -> None:
         bench_swarm.run(),
         "## ORCA against RVO2 (pyrvo)\n",
         "`benchmarks/bench_orca.py`: RVO2's circle scenario (neighbour distance 15, max neighbours "
-        "10, time horizon 10, radius 1.5, max speed 2, step 0.25 s), reformation's vectorised "
-        "`orca_step` beside `pyrvo` (the PyPI binding of the RVO2 C++ library, one thread) "
-        "driven from Python and its `do_step` alone, same states, same process.\n",
+        "10, time horizon 10, radius 1.5, max speed 2, step 0.25 s), reformation's `orca_step` "
+        "(the NumPy engine, and the numba kernel on one thread and on two) beside `pyrvo` (the PyPI "
+        "binding of the RVO2 C++ library, one thread) driven from Python and its `do_step` alone, "
+        "same states, same process.\n",
         bench_orca.run(),
         "## Scenario set-up: load, overrides, validation, model build\n",
         "`benchmarks/bench_config.py`: `lattice_swarm(N, N / 100)` through `with_overrides`, `validate` "

@@ -162,6 +162,9 @@ def test_law_output_equal_through_both_paths(monkeypatch, activation):
     per = Perception(pos[:, :, None] + rng.uniform(-1, 1, (B, N, M, 2)), rng.uniform(-1, 1, (B, N, M, 2)),
                      rng.random((B, N, M)) < 0.5)
     law = ORCALaw(activation=activation, radius=0.3, neighbor_distance=2.0, max_neighbors=6)
+    from reformation.avoidance import orca
+
+    monkeypatch.setattr(orca, "LAW_ENGINE", "numpy")                     # the NumPy paths (not the kernel)
     monkeypatch.setattr(sizes, "ORCA_TREE_MIN_AGENTS", 10**9)          # dense
     v_dense, bad_dense = law.velocity(pos, vel, per)
     lines_dense = law.lines(pos, vel, per)

@@ -33,11 +33,19 @@ agents; both give the same neighbours in the same order. :func:`orca_step` is RV
 (current and preferred velocities apart); :class:`ORCALaw` uses the same kernels, the current
 velocity from its :class:`~reformation.avoidance.base.LawContext` where the dynamics keeps one,
 else the nominal velocity as both.
+
+This module is the readable reference. :mod:`reformation.avoidance._orca_kernel` computes the
+same per agent, compiled by numba (grid neighbours, the same lines and LPs in the same
+arithmetic, agents in parallel over numba's threads); :func:`orca_velocity`, :func:`orca_step`
+(``engine``) and :meth:`ORCALaw.velocity` (:data:`LAW_ENGINE`) take it where numba imports
+(``auto``), :func:`kernel_engine` says why not otherwise. ``tests/test_orca_kernel.py`` checks
+the two agree (to the bit on the machines tested).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -48,7 +56,7 @@ from reformation.avoidance.base import AvoidanceLaw, LawContext, dense_perceptio
 from reformation.config.validation import number, one_of, optional
 
 __all__ = ["ORCALaw", "orca_lines", "wall_lines", "linear_program2", "linear_program3", "solve_orca_lp", "neighbors",
-           "orca_velocity", "orca_step"]
+           "orca_velocity", "orca_step", "kernel_engine"]
 
 # RVO2's RVO_EPSILON (float32, 1e-5), tightened for float64: lines whose directions have a
 # cross product at most this are treated as parallel.
@@ -908,7 +916,7 @@ def _as_batch(positions, velocities, pref_velocities):
 
 def orca_velocity(positions, velocities, pref_velocities, *, radius, max_speed, neighbor_distance, max_neighbors,
                   time_horizon, time_step, neighbor_method="auto", reactive=None, walls=None,
-                  obstacle_time_horizon=None):
+                  obstacle_time_horizon=None, engine="auto"):
     """RVO2's ``computeNeighbors`` and ``computeNewVelocity`` for every agent at once
     (responsibility 1/2 between reacting agents).
 
@@ -930,6 +938,13 @@ def orca_velocity(positions, velocities, pref_velocities, *, radius, max_speed, 
         Static obstacles: RVO2's obstacle lines against the walls' segments
         (:func:`wall_lines`), before the agents' lines, with ``obstacle_time_horizon``
         (default: ``time_horizon``).
+    engine : {"auto", "numba", "numpy"}
+        ``numpy``: the vectorised kernels of this module (the reference). ``numba``: the
+        compiled per-agent kernel (:mod:`reformation.avoidance._orca_kernel`: grid neighbours,
+        the same lines and LPs in the same arithmetic, agents in parallel over numba's
+        threads), the same result to rounding. ``auto`` (default): ``numba`` where numba
+        imports and ``neighbor_method`` is ``auto``, else ``numpy``; :func:`kernel_engine`
+        says which.
 
     Returns
     -------
@@ -940,6 +955,18 @@ def orca_velocity(positions, velocities, pref_velocities, *, radius, max_speed, 
     """
     single, pos, vel, pref = _as_batch(positions, velocities, pref_velocities)
     B, N, _ = pos.shape
+    if _use_kernel(engine, neighbor_method) and (engine == "numba" or _finite(pos, vel, pref)):
+        react = np.ones((B, N), bool) if reactive is None else np.broadcast_to(np.asarray(reactive, bool), (B, N))
+        pre = None
+        if walls is not None and walls.count:
+            tau = time_horizon if obstacle_time_horizon is None else obstacle_time_horizon
+            w = wall_lines(pos.reshape(-1, 2), vel.reshape(-1, 2), walls, radius=radius, time_horizon=tau,
+                           range_=tau * max_speed + radius)
+            pre = (*w, w[4])                               # every wall line hard
+        v, bad = _kernel_velocity(pos, vel, pref, react, pre, combined_radius=2.0 * radius,
+                                  time_horizon=time_horizon, time_step=time_step, max_speed=max_speed,
+                                  neighbor_distance=neighbor_distance, max_neighbors=max_neighbors)
+        return (v[0], bad[0]) if single else (v, bad)
     idx, present = _neighbor_lists(pos, neighbor_distance=neighbor_distance, max_neighbors=max_neighbors,
                                    method=neighbor_method)
     share = 0.5
@@ -967,6 +994,98 @@ def orca_velocity(positions, velocities, pref_velocities, *, radius, max_speed, 
         v = np.where(react[..., None], v, pref)
         bad = bad & react
     return (v[0], bad[0]) if single else (v, bad)
+
+
+# --- the compiled kernel (reformation.avoidance._orca_kernel) ---------------------------------
+
+#: The engine of :meth:`ORCALaw.velocity` (``orca_velocity``'s ``engine``): ``auto`` (the numba
+#: kernel where numba imports), ``numba`` or ``numpy``.
+LAW_ENGINE = "auto"
+_KERNEL_LOCK = threading.Lock()      # numba compiles on the first call: never from two threads at once
+
+
+def kernel_engine() -> str | None:
+    """``None`` if the compiled ORCA kernel can run (numba imports), else why not (one line)."""
+    try:
+        import numba  # noqa: F401
+    except Exception as exc:        # ImportError, or a numba that does not load on this NumPy
+        return f"numba is not available ({type(exc).__name__}: {exc})"
+    return None
+
+
+def _use_kernel(engine, neighbor_method):
+    if engine == "numpy":
+        return False
+    if engine == "numba":
+        why = kernel_engine()
+        if why is not None:
+            raise RuntimeError(f"engine='numba': {why}")
+        return True
+    if engine != "auto":
+        raise ValueError(f"engine must be 'auto', 'numba' or 'numpy'; got {engine!r}")
+    return neighbor_method == "auto" and kernel_engine() is None and not _forked_after_kernel()
+
+
+_KERNEL_PID = None                   # the process that first ran the kernel
+
+
+def _forked_after_kernel():
+    """In a child forked after the kernel ran on numba's OpenMP or TBB threads, which do not
+    survive a fork (numba stops such a child): ``auto`` takes the NumPy path there."""
+    import os
+
+    if _KERNEL_PID is None or os.getpid() == _KERNEL_PID:
+        return False
+    import numba
+
+    try:
+        return numba.threading_layer() != "workqueue"
+    except ValueError:                                   # no parallel region ran
+        return False
+
+
+def _finite(*arrays):
+    return all(np.isfinite(a).all() for a in arrays)
+
+
+def _kernel_velocity(pos, vel, pref, active, pre, *, combined_radius, time_horizon, time_step, max_speed,
+                     neighbor_distance, max_neighbors, want_neighbors=False):
+    """The compiled kernel on ``(B, N, 2)`` arrays: ``(velocity (B, N, 2), infeasible (B, N))``.
+
+    ``active (B, N)``: the agents that solve ORCA (the others keep ``pref``; lines toward them
+    with responsibility 1); ``pre``: ``(px, py, dx, dy, valid, hard)`` each ``(J, B*N)``,
+    the lines before the neighbours' (hard ones first), or None. ``want_neighbors``: also the
+    grid's neighbours, ``(index, present)`` each ``(B, N, k)`` as :func:`neighbors`."""
+    from reformation.avoidance import _orca_kernel
+
+    B, N, _ = pos.shape
+    A = B * N
+    if not np.isfinite(pos).all():                        # (engine "auto" takes the NumPy path there)
+        raise ValueError("the numba engine needs finite positions")
+    flat = lambda a, i: np.ascontiguousarray(a[..., i].reshape(A))  # noqa: E731
+    k = max(min(max_neighbors, N - 1), 0)
+    if pre is None:
+        z = np.zeros((0, A))
+        pre = (z, z, z, z, np.zeros((0, A), bool), np.zeros((0, A), bool))
+    pre = [np.ascontiguousarray(a, dtype=bool if i >= 4 else float) for i, a in enumerate(pre)]
+    out_x, out_y, bad = np.empty(A), np.empty(A), np.empty(A, bool)
+    lists = (np.empty((A if want_neighbors else 0, k), np.int64), np.empty((A if want_neighbors else 0, k), bool))
+    batch = np.repeat(np.arange(B, dtype=np.int64), N)
+    offsets = np.arange(B + 1, dtype=np.int64) * N
+    global _KERNEL_PID
+    with _KERNEL_LOCK:
+        if _KERNEL_PID is None:
+            import os
+
+            _KERNEL_PID = os.getpid()
+        _orca_kernel.orca_solve(flat(pos, 0), flat(pos, 1), flat(vel, 0), flat(vel, 1), flat(pref, 0),
+                                flat(pref, 1), np.ascontiguousarray(active, dtype=bool).reshape(A), batch, offsets,
+                                *pre, float(combined_radius), float(time_horizon), float(time_step),
+                                float(max_speed), float(neighbor_distance), k, out_x, out_y, bad, *lists)
+    out = np.stack([out_x, out_y], axis=-1).reshape(B, N, 2), bad.reshape(B, N)
+    if want_neighbors:                                   # flat indices back to the element's
+        return (*out, (lists[0] - batch[:, None] * N).reshape(B, N, k), lists[1].reshape(B, N, k))
+    return out
 
 
 def orca_step(positions, velocities, pref_velocities, *, time_step, **params):
@@ -1045,7 +1164,8 @@ class ORCALaw(AvoidanceLaw):
     neighbours move at their nominal velocities. The LP always optimises toward the nominal
     velocity. :func:`orca_step` is RVO2's stateful step (lines from the current velocities, the LP toward the preferred ones) on the same kernels. Obstacles are
     discs of ``obstacle_radius`` moving at their perceived velocities. All lines, obstacle
-    lines included, are soft in the 3-D LP. Neighbours: :func:`neighbors` (``auto``).
+    lines included, are soft in the 3-D LP; RVO2's wall lines are hard. Neighbours: :func:`neighbors`
+    (``auto``). :meth:`velocity` runs on the compiled kernel where numba imports (:data:`LAW_ENGINE`).
 
     References
     ----------
@@ -1090,9 +1210,10 @@ class ORCALaw(AvoidanceLaw):
         time_step = self.time_step if self.time_step is not None else (context.dt if context else 0.05)
         return radius, time_step
 
-    def _blocks(self, agent_pos, nominal_vel, perception, pad, context=None, walls_seen=None):
+    def _blocks(self, agent_pos, nominal_vel, perception, pad, context=None, walls_seen=None, with_agents=True):
         """Line-major ``(px, py, dx, dy, valid)`` each ``(K, B*N)``, ``active (B, N)`` and ``hard``
-        ``(K, B*N)`` (the wall lines, first: hard in the 3-D LP, as RVO2's obstacle lines) or None."""
+        ``(K, B*N)`` (the wall lines, first: hard in the 3-D LP, as RVO2's obstacle lines) or None.
+        ``with_agents=False``: the walls' and the obstacles' lines only, ``hard`` never None."""
         radius, time_step = self.resolved(context)
         current = nominal_vel if context is None or context.velocity is None else context.velocity
         walls = None if context is None else context.walls
@@ -1117,21 +1238,26 @@ class ORCALaw(AvoidanceLaw):
                         line_major(vx[..., None] - perception.velocity[..., 0]),
                         line_major(vy[..., None] - perception.velocity[..., 1]), vx.reshape(A), vy.reshape(A),
                         radius + self.obstacle_radius, self.obstacle_time_horizon, time_step, 1.0)
-        find = neighbors if pad else _neighbor_lists
-        idx, present = find(agent_pos, neighbor_distance=self.neighbor_distance, max_neighbors=self.max_neighbors)
-        if self.activation == "always" and reactive is None:
-            share = 0.5
-        else:
-            # half toward a neighbour that solves ORCA too, all of it toward one that does not
-            # (activation "obstacle" and no obstacle in sight, or not reacting: non-reciprocal)
-            other_active = np.take_along_axis(np.broadcast_to(active[:, None, :], (B, N, N)), idx, axis=2) \
-                if idx.shape[2] else present
-            share = np.where(other_active, 0.5, 1.0)
-        agents = _agent_block(agent_pos, current, idx, present, share, 2 * radius, self.time_horizon,
-                              time_step, pad)
-        px, py, dx, dy = (np.concatenate([o, a]) for o, a in zip(obs[:4], agents[:4]))
         obs_valid = line_major(known) if obs[4] is None else obs[4] & line_major(known)
-        valid = np.concatenate([obs_valid, agents[4]]) & active.reshape(A)
+        if with_agents:
+            find = neighbors if pad else _neighbor_lists
+            idx, present = find(agent_pos, neighbor_distance=self.neighbor_distance,
+                                max_neighbors=self.max_neighbors)
+            if self.activation == "always" and reactive is None:
+                share = 0.5
+            else:
+                # half toward a neighbour that solves ORCA too, all of it toward one that does not
+                # (activation "obstacle" and no obstacle in sight, or not reacting: non-reciprocal)
+                other_active = np.take_along_axis(np.broadcast_to(active[:, None, :], (B, N, N)), idx, axis=2) \
+                    if idx.shape[2] else present
+                share = np.where(other_active, 0.5, 1.0)
+            agents = _agent_block(agent_pos, current, idx, present, share, 2 * radius, self.time_horizon,
+                                  time_step, pad)
+            px, py, dx, dy = (np.concatenate([o, a]) for o, a in zip(obs[:4], agents[:4]))
+            valid = np.concatenate([obs_valid, agents[4]]) & active.reshape(A)
+        else:                                             # the obstacles' lines only (the kernel adds the agents')
+            px, py, dx, dy = (np.broadcast_to(o, (M, A)) for o in obs[:4])
+            valid = obs_valid & active.reshape(A)
         hard = None
         if walls is not None and walls.count:
             w = wall_lines(agent_pos.reshape(A, 2), current.reshape(A, 2), walls, radius=radius,
@@ -1141,6 +1267,8 @@ class ORCALaw(AvoidanceLaw):
             wall_valid = w[4] & active.reshape(A)
             hard = np.concatenate([wall_valid, np.zeros(valid.shape, bool)])
             valid = np.concatenate([wall_valid, valid])
+        elif not with_agents:
+            hard = np.zeros(valid.shape, bool)
         return px, py, dx, dy, valid, active, hard
 
     def lines(self, agent_pos, nominal_vel, perception, context=None):
@@ -1160,6 +1288,16 @@ class ORCALaw(AvoidanceLaw):
         """New velocities ``(B, N, 2)`` of the active agents (nominal elsewhere) and the mask
         ``(B, N)`` of agents whose half-planes did not meet inside the speed disc (3-D LP)."""
         B, N, _ = agent_pos.shape
+        if _use_kernel(LAW_ENGINE, "auto") and (LAW_ENGINE == "numba" or _finite(agent_pos, nominal_vel)):
+            *pre, active, hard = self._blocks(agent_pos, nominal_vel, perception, pad=False, context=context,
+                                              walls_seen=walls_seen, with_agents=False)
+            radius, time_step = self.resolved(context)
+            current = nominal_vel if context is None or context.velocity is None else context.velocity
+            return _kernel_velocity(np.asarray(agent_pos, float), np.asarray(current, float),
+                                    np.asarray(nominal_vel, float), active, (*pre, hard),
+                                    combined_radius=2 * radius, time_horizon=self.time_horizon, time_step=time_step,
+                                    max_speed=self.max_speed, neighbor_distance=self.neighbor_distance,
+                                    max_neighbors=self.max_neighbors)
         px, py, dx, dy, valid, active, hard = self._blocks(agent_pos, nominal_vel, perception, pad=False,
                                                            context=context, walls_seen=walls_seen)
         out = nominal_vel.reshape(-1, 2).copy()
