@@ -4,10 +4,13 @@ figures drawn and the tables of docs/atlas.md written.
     python benchmarks/atlas.py --out atlas --write
 
 runs `reformation sweep` on each built-in atlas study into `atlas/<study>/` (a rerun resumes:
-only the cells not there yet run), draws `docs/img/atlas-<study>-collision.png` and
-`-difference.png`, and replaces the marked blocks of docs/atlas.md with each slice's
-tables and the compute it took on this machine. `--only atlas-encounter,...` picks studies;
-`--scheduler ADDRESS` runs on a Dask cluster instead of a local one.
+only the cells not there yet run), draws `docs/img/atlas-<study>-collision.png`,
+`-difference.png` and, where links break, `-links.png`, and replaces the marked blocks of
+docs/atlas.md with each slice's tables and the compute it took on this machine, and the
+block `atlas-total` with the sum over the slices. `--only atlas-encounter,...` picks studies;
+`--scheduler ADDRESS` runs on a Dask cluster instead of a local one; `--restart` starts a
+slice over whose folder holds another version of its study (an edited built-in study, or a
+scenario format that changed), leaving the slices that match alone.
 """
 
 from __future__ import annotations
@@ -33,38 +36,53 @@ SLICES = {
     "atlas-speed": ("encounter.approach_angle", "encounter.speed_ratio"),
     "atlas-sensing": ("encounter.speed_ratio", "sensing.sampling_period"),
     "atlas-formation": ("encounter.approach_angle", "encounter.miss_distance"),
+    "atlas-noise": ("sensing.sampling_period", "sensing.noise_std"),
 }
 
 
-def run_slice(name: str, out: Path, *, workers=None, scheduler=None) -> str:
-    """Sweep ``name`` into ``out/name`` (resuming), draw its figures, return its doc block."""
+def run_slice(name: str, out: Path, *, workers=None, scheduler=None, restart=False) -> tuple[str, dict]:
+    """Sweep ``name`` into ``out/name`` (resuming; over again if ``restart`` and the folder
+    holds another version of the study), draw its figures; ``(doc block, compute)``."""
+    from reformation.studies.sweep import _old_fingerprint
+
     x, y = SLICES[name]
     study = load_study(name)
+    old = _old_fingerprint(out / name)
+    force = restart and old is not None and old != study.fingerprint
     t0 = time.perf_counter()
-    report = sweep(study, out / name, workers=workers, scheduler=scheduler, progress=sys.stderr.isatty())
+    report = sweep(study, out / name, workers=workers, scheduler=scheduler, progress=sys.stderr.isatty(),
+                   force=force)
     wall = time.perf_counter() - t0
     table = read_results(out / name)
     figures = atlas_figures(table, x, y, IMG / name)
     episodes = table.num_rows
-    cell_seconds = sum(float(v) for v in _cell_times(table))
+    per_law = _law_times(table)
+    cell_seconds = sum(per_law.values())
     resumed = f" ({report.skipped} were there from an earlier run)" if report.skipped else ""
+    laws = ", ".join(f"{law} {s:.0f} s" for law, s in per_law.items())
     head = (f"`{name}`: {len(study)} cells ({len(study.laws)} laws) x {study.episodes:,} episodes = "
-            f"{episodes:,} episodes. Compute: the cells' own batch times sum to {cell_seconds:.0f} s "
-            f"(spread over the workers of a local Dask cluster on {machine()}); this invocation swept "
+            f"{episodes:,} episodes. Compute: the cells' own batch times sum to {cell_seconds:.0f} s ({laws}; "
+            f"spread over the workers of a local Dask cluster on {machine()}); this invocation swept "
             f"{report.ran} cells in {wall:.0f} s of wall time{resumed}. Measured {time.strftime('%Y-%m-%d')} "
             f"by `python benchmarks/atlas.py`.\n")
     pictures = "\n".join(f"![{name}: {p.stem.rsplit('-', 1)[-1]}](img/{p.name})" for p in figures)
-    return f"{head}\n{pictures}\n\n{atlas_markdown(table, x, y)}"
+    compute = {"cells": len(study), "episodes": episodes, "seconds": cell_seconds, "wall": wall, "ran": report.ran}
+    return f"{head}\n{pictures}\n\n{atlas_markdown(table, x, y)}", compute
 
 
-def _cell_times(table):
-    """One wall time per cell (every row of a cell carries its batch's)."""
+def _law_times(table) -> dict:
+    """``{law: seconds}``: the sum of each law's cells' batch times (every row of a cell
+    carries its batch's wall time)."""
     cells = table.column("cell").to_numpy()
     times = table.column("wall_time").to_numpy()
+    laws = table.column("law").to_pylist()
     first = {}
-    for c, t in zip(cells, times):
-        first.setdefault(int(c), t)
-    return first.values()
+    for c, t, law in zip(cells, times, laws):
+        first.setdefault(int(c), (law, float(t)))
+    out = {}
+    for law, t in first.values():
+        out[law] = out.get(law, 0.0) + t
+    return out
 
 
 def main() -> None:
@@ -74,16 +92,28 @@ def main() -> None:
     p.add_argument("--workers", type=int, default=None, help="local Dask workers (default: the CPUs)")
     p.add_argument("--scheduler", default=None, help="a running Dask cluster's address or scheduler file")
     p.add_argument("--write", action="store_true", help="replace the marked blocks of docs/atlas.md")
+    p.add_argument("--restart", action="store_true",
+                   help="start a slice over whose folder holds another version of its study")
     args = p.parse_args()
     names = [n.strip() for n in args.only.split(",") if n.strip()]
     unknown = [n for n in names if n not in SLICES]
     if unknown:
         raise SystemExit(f"--only: unknown atlas study {unknown[0]!r} (known: {', '.join(SLICES)})")
+    total = {"cells": 0, "episodes": 0, "seconds": 0.0, "wall": 0.0, "ran": 0}
     for name in names:
-        text = run_slice(name, Path(args.out), workers=args.workers, scheduler=args.scheduler)
+        text, compute = run_slice(name, Path(args.out), workers=args.workers, scheduler=args.scheduler,
+                                  restart=args.restart)
+        for k in total:
+            total[k] += compute[k]
         print(text)
         if args.write:
             write_block(DOC, f"<!-- {name}:begin -->", f"<!-- {name}:end -->", text)
+    text = (f"All {len(names)} slices: {total['cells']:,} cells, {total['episodes']:,} episodes; the cells' batch "
+            f"times sum to {total['seconds']:.0f} s ({total['seconds'] / 3600:.2f} core-hours, one worker a core, on "
+            f"{machine()}); this invocation swept {total['ran']} cells in {total['wall']:.0f} s of wall time.")
+    print(text)
+    if args.write and set(names) == set(SLICES):
+        write_block(DOC, "<!-- atlas-total:begin -->", "<!-- atlas-total:end -->", text)
 
 
 if __name__ == "__main__":
