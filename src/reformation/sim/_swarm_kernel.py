@@ -29,6 +29,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from reformation.sim._kernel import _sqrt_le, _sqrt_lt
+
 _INF = np.inf
 _FAR = -(1 << 40)          # the cell index of a coordinate no grid can reach
 
@@ -44,30 +46,16 @@ def inflated(radius):
     return radius * (1 + 1e-9) + 1e-12
 
 
-_LOW, _HIGH = 1.0 - 1e-14, 1.0 + 1e-14
-
-
 @njit(cache=True, nogil=True, error_model='numpy', inline='always')
 def _le(d2, r):
-    """``sqrt(d2) <= r``, exactly as computed with the root, which is taken only within rounding
-    of the boundary (as :func:`reformation.sim._kernel._sqrt_le`)."""
-    r2 = r * r
-    if d2 < r2 * _LOW:
-        return True
-    if d2 > r2 * _HIGH:
-        return False
-    return math.sqrt(d2) <= r
+    """``sqrt(d2) <= r``, exactly as computed with the root (:func:`reformation.sim._kernel._sqrt_le`)."""
+    return _sqrt_le(d2, r, r * r)
 
 
 @njit(cache=True, nogil=True, error_model='numpy', inline='always')
 def _lt(d2, r):
-    """``sqrt(d2) < r`` (see :func:`_le`)."""
-    r2 = r * r
-    if d2 < r2 * _LOW:
-        return True
-    if d2 > r2 * _HIGH:
-        return False
-    return math.sqrt(d2) < r
+    """``sqrt(d2) < r`` (:func:`reformation.sim._kernel._sqrt_lt`)."""
+    return _sqrt_lt(d2, r, r * r)
 
 
 # --- the uniform grid -------------------------------------------------------------------------

@@ -104,6 +104,24 @@ def _reset(flow, dirty, touched, nt):
 
 
 @njit(cache=True, nogil=True)
+def _flow_upto(limit, sinks, n_sinks, src, tail, head, out_ptr, out_arc, in_ptr, in_arc, cap, flow, mark, stamp,
+               via, queue, dirty, touched, nt, budget):
+    """Augmenting paths from ``src`` to ``sinks``, one at a time, until ``limit`` are found or
+    none is left: ``(found, stamp, nt, budget left)``; a negative budget means the work ran out
+    (the caller resets the flow and stops)."""
+    found = 0
+    while found < limit:
+        stamp += 1
+        ok, visits, nt = _augment(sinks, n_sinks, src, tail, head, out_ptr, out_arc, in_ptr, in_arc, cap,
+                                  flow, mark, stamp, via, queue, dirty, touched, nt)
+        budget -= visits
+        if budget < 0 or not ok:
+            break
+        found += 1
+    return found, stamp, nt, budget
+
+
+@njit(cache=True, nogil=True)
 def root_round(n, r, order, outside, best, budget, k_in,
                tail, head, out_ptr, out_arc, in_ptr, in_arc, cap, flow, mark, via, queue, dirty, touched, state,
                d_tail, d_head, d_out_ptr, d_out_arc, d_in_ptr, d_in_arc, d_cap, d_flow, d_mark, d_via, d_queue,
@@ -139,40 +157,25 @@ def root_round(n, r, order, outside, best, budget, k_in,
             continue
         need = best - k_in                               # d_in(Y) >= need rules y out
         d_sink[0] = y
-        quick = 0
-        while quick < need:
-            d_stamp += 1
-            ok, visits, d_nt = _augment(d_sink, 1, d_src, d_tail, d_head, d_out_ptr, d_out_arc, d_in_ptr,
-                                        d_in_arc, d_cap, d_flow, d_mark, d_stamp, d_via, d_queue, d_dirty,
-                                        d_touched, d_nt)
-            budget -= visits
-            if budget < 0:
-                d_nt = _reset(d_flow, d_dirty, d_touched, d_nt)
-                state[0] = stamp
-                d_state[0] = d_stamp
-                return best, budget, improved
-            if not ok:
-                break
-            quick += 1
+        quick, d_stamp, d_nt, budget = _flow_upto(need, d_sink, 1, d_src, d_tail, d_head, d_out_ptr, d_out_arc,
+                                                  d_in_ptr, d_in_arc, d_cap, d_flow, d_mark, d_stamp, d_via,
+                                                  d_queue, d_dirty, d_touched, d_nt, budget)
         d_nt = _reset(d_flow, d_dirty, d_touched, d_nt)
+        if budget < 0:
+            state[0] = stamp
+            d_state[0] = d_stamp
+            return best, budget, improved
         if quick >= need:
             src[n + y] = 1
             continue
         sinks[0] = n + y
-        found = 0
-        while found < best:
-            stamp += 1
-            ok, visits, nt = _augment(sinks, n_out + 1, src, tail, head, out_ptr, out_arc, in_ptr, in_arc, cap,
-                                      flow, mark, stamp, via, queue, dirty, touched, nt)
-            budget -= visits
-            if budget < 0:
-                nt = _reset(flow, dirty, touched, nt)
-                state[0] = stamp
-                d_state[0] = d_stamp
-                return best, budget, improved
-            if not ok:
-                break
-            found += 1
+        found, stamp, nt, budget = _flow_upto(best, sinks, n_out + 1, src, tail, head, out_ptr, out_arc, in_ptr,
+                                              in_arc, cap, flow, mark, stamp, via, queue, dirty, touched, nt, budget)
+        if budget < 0:
+            nt = _reset(flow, dirty, touched, nt)
+            state[0] = stamp
+            d_state[0] = d_stamp
+            return best, budget, improved
         if found < best:                                 # the last search failed: its stamps are the sink side
             best = found
             improved = True
@@ -209,19 +212,12 @@ def in_connectivity(n, r, outside, order, best, budget, tail, head, out_ptr, out
         if w == r or skip[w]:
             continue
         sinks[0] = w
-        found = 0
-        while found < best:
-            stamp += 1
-            ok, visits, nt = _augment(sinks, n_out + 1, src, tail, head, out_ptr, out_arc, in_ptr, in_arc, cap,
-                                      flow, mark, stamp, via, queue, dirty, touched, nt)
-            budget -= visits
-            if budget < 0:
-                nt = _reset(flow, dirty, touched, nt)
-                state[0] = stamp
-                return best, budget
-            if not ok:
-                break
-            found += 1
+        found, stamp, nt, budget = _flow_upto(best, sinks, n_out + 1, src, tail, head, out_ptr, out_arc, in_ptr,
+                                              in_arc, cap, flow, mark, stamp, via, queue, dirty, touched, nt, budget)
+        if budget < 0:
+            nt = _reset(flow, dirty, touched, nt)
+            state[0] = stamp
+            return best, budget
         if found < best:
             best = found
         nt = _reset(flow, dirty, touched, nt)
@@ -247,19 +243,12 @@ def merged_connectivity(n, sources, order, best, budget, tail, head, out_ptr, ou
         if src[v]:
             continue
         sinks[0] = v
-        found = 0
-        while found < best:
-            stamp += 1
-            ok, visits, nt = _augment(sinks, 1, src, tail, head, out_ptr, out_arc, in_ptr, in_arc, cap,
-                                      flow, mark, stamp, via, queue, dirty, touched, nt)
-            budget -= visits
-            if budget < 0:
-                nt = _reset(flow, dirty, touched, nt)
-                state[0] = stamp
-                return best, budget
-            if not ok:
-                break
-            found += 1
+        found, stamp, nt, budget = _flow_upto(best, sinks, 1, src, tail, head, out_ptr, out_arc, in_ptr, in_arc,
+                                              cap, flow, mark, stamp, via, queue, dirty, touched, nt, budget)
+        if budget < 0:
+            nt = _reset(flow, dirty, touched, nt)
+            state[0] = stamp
+            return best, budget
         if found < best:
             best = found
         nt = _reset(flow, dirty, touched, nt)
