@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 import reformation as rf
 from reformation.config.scenario import dumps, parse_scenario, with_overrides
-from reformation.core.leaders import component_reports, formation_of
+from reformation.topology.formations import component_reports, formation_of
 from reformation.metrics import DEFAULT_METRICS, MetricContext, MetricFrame, Metrics
 from reformation.sim.model import build_model, initial_state
 from reformation.sim.step import sensing_stage, step

@@ -1,11 +1,11 @@
-"""compiled.engine_of (what `reformation run --episodes` writes into metrics.json) says what
+"""reformation.sim.simulate.engine_of (what `reformation run --episodes` writes into metrics.json) says what
 simulate runs: the engine and the note of result.engine / result.engine_note."""
 
 import pytest
 
 import reformation as rf
 from reformation.config.scenario import with_overrides
-from reformation.sim.compiled import engine_of
+from reformation.sim.simulate import engine_of
 from reformation.studies.swarm import lattice_swarm
 
 

@@ -158,7 +158,7 @@ def _monte_carlo(scenario, episodes: int, randomization, folder) -> str:
 
     from reformation.core.files import atomic_write_bytes
     from reformation.outputs.save import scenario_toml
-    from reformation.sim.compiled import engine_of
+    from reformation.sim.simulate import engine_of
     from reformation.studies.study import metric_arrays, run_cell
     from reformation.studies.summary import SUMMARY_METRICS, aggregate_columns
 

@@ -55,7 +55,7 @@ def _renumbered(names: tuple[str, ...]) -> str:
 
 def _formations_report(s, as_json: bool) -> int:
     """The report of each formation of a scenario with several leaders, its leader the root."""
-    from reformation.core.leaders import formation_topology_reports
+    from reformation.topology.report import formation_topology_reports
     from reformation.topology.report import report_text
 
     reports = formation_topology_reports(s)

@@ -57,10 +57,10 @@ def run_analysis(scenario: Scenario, metrics: dict) -> dict:
 
 def _formations_theorem2(s: Scenario, metrics: dict) -> dict:
     """Theorem 2 and the step bounds of several formations, each on its leader's component
-    (``formations``: one entry each, :func:`reformation.core.leaders.component_reports`);
+    (``formations``: one entry each, :func:`reformation.topology.formations.component_reports`);
     the run's ``predicted_resilience`` is the smallest (any that many arc losses at once
     leave every leader reaching its formation), the step bounds the smallest too."""
-    from reformation.core.leaders import component_reports
+    from reformation.topology.formations import component_reports
 
     rows = [{k: v for k, v in r.items() if not k.startswith("_")} for r in component_reports(s, metrics)]
     known = [r["predicted_resilience"] for r in rows if r["predicted_resilience"] is not None]

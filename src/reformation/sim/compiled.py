@@ -43,7 +43,7 @@ from reformation.metrics.base import nan_if_not_finite, registered_metrics
 from reformation.metrics.defaults import DEFAULT_METRICS
 from reformation.sim.model import Model, SimState
 
-__all__ = ["BACKENDS", "why_not_compiled", "simulate_compiled", "draws_random_numbers", "available", "engine_of"]
+__all__ = ["BACKENDS", "why_not_compiled", "simulate_compiled", "draws_random_numbers", "available"]
 
 BACKENDS = ("auto", "numpy", "compiled")
 
@@ -123,34 +123,6 @@ def why_not_compiled(model: Model, *, batch: int, record: bool, rng=None, metric
     if reason:
         return reason
     return None
-
-
-def engine_of(scenario, batch: int, *, record: bool = False, own_streams: bool = True) -> tuple[str, str | None]:
-    """``(engine, note)``: the engine :func:`reformation.sim.simulate` runs ``batch`` episodes
-    of ``scenario`` on (``own_streams``: one generator per episode, as
-    :func:`~reformation.studies.episodes.simulate_episodes` gives: ``"compiled"``, ``"swarm"``
-    or ``"numpy"``), and why not the compiled one (``None`` where it runs), as
-    :func:`reformation.sim.simulate` gives them in ``result.engine`` and ``result.engine_note``."""
-    from reformation.sim.model import build_model
-
-    if scenario.simulation.backend == "numpy":
-        return "numpy", None
-    model = build_model(scenario, 1)
-
-    class _Streams:
-        generators = ()
-
-    note = why_not_compiled(model, batch=batch, record=record, rng=_Streams() if own_streams else None)
-    if note is None:
-        return "compiled", None
-    if scenario.agents.count > MAX_AGENTS:         # as simulate: a large swarm on the swarm engine where it applies
-        from reformation.sim.swarm import why_not_swarm
-
-        swarm_note = why_not_swarm(model, record=record)
-        if swarm_note is None:
-            return "swarm", note
-        note = f"{note}; the swarm engine: {swarm_note}"
-    return "numpy", note
 
 
 def pack(model: Model) -> tuple[np.ndarray, np.ndarray]:

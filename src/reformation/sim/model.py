@@ -198,7 +198,7 @@ def _formations(s: Scenario, avoidance) -> dict:
     if len(s.agents.leaders) == 1:
         return {}
     from reformation.config.registry import law_class
-    from reformation.core.leaders import formation_of
+    from reformation.topology.formations import formation_of
 
     leaders = np.asarray(s.agents.leader_indices, np.int64)
     return {"leaders": leaders,

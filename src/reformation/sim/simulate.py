@@ -16,7 +16,7 @@ from reformation.sim.model import Model, build_model, initial_state
 from reformation.sim.rollout import MetricsObserver, rollout
 from reformation.sim.trajectory import Trajectory, TrajectoryRecorder
 
-__all__ = ["SimulationResult", "simulate"]
+__all__ = ["SimulationResult", "simulate", "engine_of"]
 
 
 @dataclass
@@ -125,3 +125,30 @@ def simulate(scenario: Scenario, *, batch: int = 1, initial_positions: np.ndarra
     return SimulationResult(scenario=s, episode_metrics=None,
                             trajectory=recorder.finalize() if recorder else {}, model=model, table=table,
                             engine="numpy", engine_note=note)
+
+
+def engine_of(scenario, batch: int, *, record: bool = False, own_streams: bool = True) -> tuple[str, str | None]:
+    """``(engine, note)``: the engine :func:`simulate` runs ``batch`` episodes
+    of ``scenario`` on (``own_streams``: one generator per episode, as
+    :func:`~reformation.studies.episodes.simulate_episodes` gives: ``"compiled"``, ``"swarm"``
+    or ``"numpy"``), and why not the compiled one (``None`` where it runs), as
+    :func:`simulate` gives them in ``result.engine`` and ``result.engine_note``."""
+    from reformation.sim.compiled import MAX_AGENTS
+    from reformation.sim.swarm import why_not_swarm
+
+    if scenario.simulation.backend == "numpy":
+        return "numpy", None
+    model = build_model(scenario, 1)
+
+    class _Streams:
+        generators = ()
+
+    note = why_not_compiled(model, batch=batch, record=record, rng=_Streams() if own_streams else None)
+    if note is None:
+        return "compiled", None
+    if scenario.agents.count > MAX_AGENTS:         # as simulate: a large swarm on the swarm engine where it applies
+        swarm_note = why_not_swarm(model, record=record)
+        if swarm_note is None:
+            return "swarm", note
+        note = f"{note}; the swarm engine: {swarm_note}"
+    return "numpy", note

@@ -95,7 +95,7 @@ def encounter_overrides(scenario: Scenario, options: dict, values: dict) -> tupl
     t_c = options["time"]
     i, f, lead = options["agent"] - 1, 0, scenario.agents.leader_index
     if len(scenario.agents.leaders) > 1:             # several formations: the agent's own leader's reference
-        from reformation.core.leaders import components
+        from reformation.topology.formations import components
 
         f = next(k for k, (_, agents) in enumerate(components(scenario)) if i in agents)
         lead = scenario.agents.leader_indices[f]

@@ -46,7 +46,7 @@ def check_formation(s: Scenario) -> dict:
         ``simulation.allow_unstable`` is false.
     """
     if len(s.agents.leaders) > 1:      # several formations: one component per leader
-        from reformation.core.leaders import check_formations
+        from reformation.topology.formations import check_formations
 
         return check_formations(s)
     if s.agents.count > DENSE_CHECK_MAX_AGENTS:

@@ -12,7 +12,7 @@ from reformation.config.validation import InputError
 from reformation.topology.formats import Graph, graph_from_networkx
 from reformation.topology.resilience import analyze, theorem2_verdict, validate_adjacency
 
-__all__ = ["analyze_topology", "topology_report", "report_text"]
+__all__ = ["analyze_topology", "topology_report", "report_text", "formation_topology_reports"]
 
 
 def analyze_topology(source, *, root: int | None = None) -> dict:
@@ -23,7 +23,7 @@ def analyze_topology(source, *, root: int | None = None) -> dict:
     source : Scenario, Graph, array_like of shape (N, N), networkx.DiGraph or networkx.Graph
         A scenario (its ``formation`` graph; the root defaults to its leader; with several
         leaders and no ``root``, ``{"formations": [report, ...]}``, one per leader's component,
-        :func:`reformation.core.leaders.formation_topology_reports`), a
+        :func:`formation_topology_reports`), a
         :class:`~reformation.topology.formats.Graph` (:func:`~reformation.topology.formats.read_graph`),
         an adjacency matrix with ``a_ij = 1`` when agent j sends to agent i, a directed graph
         whose arc ``j -> i`` means j sends to i, or an undirected graph (each edge is both
@@ -51,8 +51,6 @@ def analyze_topology(source, *, root: int | None = None) -> dict:
     from reformation.config.scenario import Scenario
 
     if isinstance(source, Scenario) and root is None and len(source.agents.leaders) > 1:
-        from reformation.core.leaders import formation_topology_reports     # several formations: one per root
-
         return {"formations": formation_topology_reports(source)}
     if isinstance(source, Scenario):
         graph = Graph(source.agents.count, source.formation.arc_array(), label=source.name)
@@ -311,3 +309,17 @@ def report_text(r: dict, label: str) -> str:
     for w in r["warnings"]:
         lines.append(f"  warning: {w}")
     return "\n".join(lines)
+
+
+def formation_topology_reports(s) -> list[dict]:
+    """The topology report (:func:`graph_report`) of each
+    formation of ``s``, its leader the root: Theorem 2 for each root's component. Each report
+    gains ``formation`` (from 1), ``leader`` and ``agents`` (the scenario's numbers; the
+    report's own numbers are ``1..m`` over ``agents``, in order)."""
+    from reformation.topology.formations import formation_graphs
+
+    out = []
+    for k, (root, agents, g) in enumerate(formation_graphs(s)):
+        report = graph_report(g, int(np.searchsorted(agents, root)) + 1)
+        out.append({"formation": k + 1, "leader": root + 1, "agents": (agents + 1).tolist(), **report})
+    return out

@@ -139,17 +139,3 @@ def formation_graphs(s) -> list[tuple[int, np.ndarray, object]]:
                   names=tuple(str(a + 1) for a in agents))
         out.append((root, agents, g))
     return out
-
-
-def formation_topology_reports(s) -> list[dict]:
-    """The topology report (:func:`reformation.topology.report.graph_report`) of each
-    formation of ``s``, its leader the root: Theorem 2 for each root's component. Each report
-    gains ``formation`` (from 1), ``leader`` and ``agents`` (the scenario's numbers; the
-    report's own numbers are ``1..m`` over ``agents``, in order)."""
-    from reformation.topology.report import graph_report
-
-    out = []
-    for k, (root, agents, g) in enumerate(formation_graphs(s)):
-        report = graph_report(g, int(np.searchsorted(agents, root)) + 1)
-        out.append({"formation": k + 1, "leader": root + 1, "agents": (agents + 1).tolist(), **report})
-    return out
