@@ -373,46 +373,8 @@ def orca_solve(x, y, vx, vy, ox, oy, active, batch, offsets, pre_px, pre_py, pre
                 if ok:
                     px[n], py[n], dx[n], dy[n] = lpx, lpy, ldx, ldy
                     n += 1
-            # --- LP2 (the reference's _lp2 and _lp1, written out) -------------------------
-            optx, opty = ox[i], oy[i]
-            speed = math.hypot(optx, opty)
-            if speed > max_speed:
-                rx, ry = optx / speed * max_speed, opty / speed * max_speed
-            else:
-                rx, ry = optx, opty
-            fail = n
-            for kk in range(n):
-                pkx, pky, dkx, dky = px[kk], py[kk], dx[kk], dy[kk]
-                if not dkx * (pky - ry) - dky * (pkx - rx) > 0:
-                    continue
-                # LP1 on line kk
-                dot = pkx * dkx + pky * dky
-                disc = dot * dot + max_speed * max_speed - (pkx * pkx + pky * pky)
-                ok = disc >= 0
-                t_left = t_right = 0.0
-                if ok:
-                    root = math.sqrt(disc)
-                    t_left = -dot - root
-                    t_right = -dot + root
-                    for m in range(kk):
-                        den = dkx * dy[m] - dky * dx[m]
-                        num = dx[m] * (pky - py[m]) - dy[m] * (pkx - px[m])
-                        if abs(den) <= _EPS:
-                            if num < 0:
-                                ok = False
-                                break
-                            continue
-                        t = num / den
-                        if den >= 0:
-                            t_right = min(t_right, t)
-                        else:
-                            t_left = max(t_left, t)
-                    ok = ok and t_left <= t_right
-                if not ok:
-                    fail = kk
-                    break
-                t = min(max(dkx * (optx - pkx) + dky * (opty - pky), t_left), t_right)
-                rx, ry = pkx + t * dkx, pky + t * dky
+            # --- LP2, then LP3 where it fails
+            rx, ry, fail = _lp2(px, py, dx, dy, n, max_speed, ox[i], oy[i], False)
             if fail < n:
                 rx, ry = _lp3(px, py, dx, dy, n, n_hard, fail, max_speed, rx, ry, qx, qy, ux, uy)
             out_x[i], out_y[i], out_bad[i] = rx, ry, fail < n

@@ -49,6 +49,27 @@ def _sgn0(x):
 
 
 @njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def sign_push(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor):
+    """Eqs. (4)-(8) of one agent-obstacle pair (:func:`reformation.avoidance.sign_laws.sign_push`):
+    ``P`` the obstacle relative to the agent, ``V`` the relative velocity; the push ``(x, y)``."""
+    cross = Vx * Py - Vy * Px if avoiding else Px * Vy - Py * Vx
+    s = _sgn0(cross)
+    if axis_factor:
+        H, J = _sgn0(Px * Vx * Vy), _sgn0(Py * Vy * Vx)
+    else:
+        H, J = _sgn0(Vy), _sgn0(Vx)
+    mc = Px * Vy - Py * Vx
+    speed = math.sqrt(Vx * Vx + Vy * Vy)
+    dm = abs(mc) / speed if speed > 1e-12 else np.inf
+    gate = dm <= prot
+    if approach_gate:
+        gate = gate and (Px * Vx + Py * Vy) > 0
+    if not gate:
+        return 0.0, 0.0
+    return gain * (s * H) / max(abs(Px), q), gain * (-s * J) / max(abs(Py), q)
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
 def _pairwise_sum(a, lo, n):
     """NumPy's pairwise summation of ``a[lo:lo + n]`` (``pairwise_sum`` in its loops), for
     ``n <= 128``."""
@@ -488,25 +509,9 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                 for m in range(M):
                     px, py = 0.0, 0.0
                     if law == LAW_SIGN and known[i, m]:
-                        Px = perc_pos[i, m, 0] - p[i, 0]
-                        Py = perc_pos[i, m, 1] - p[i, 1]
-                        Vx = nominal[i, 0] - perc_vel[i, m, 0]
-                        Vy = nominal[i, 1] - perc_vel[i, m, 1]
-                        cr = Vx * Py - Vy * Px if avoiding else Px * Vy - Py * Vx
-                        s = _sgn0(cr)
-                        if axis_factor:
-                            H, J = _sgn0(Px * Vx * Vy), _sgn0(Py * Vy * Vx)
-                        else:
-                            H, J = _sgn0(Vy), _sgn0(Vx)
-                        cross = Px * Vy - Py * Vx
-                        spd = math.sqrt(Vx * Vx + Vy * Vy)
-                        md = abs(cross) / spd if spd > 1e-12 else np.inf
-                        gate = md <= prot_r
-                        if approach_gate:
-                            gate = gate and (Px * Vx + Py * Vy) > 0
-                        if gate:
-                            px = eta * (s * H) / max(abs(Px), q_clip)
-                            py = eta * (-s * J) / max(abs(Py), q_clip)
+                        px, py = sign_push(perc_pos[i, m, 0] - p[i, 0], perc_pos[i, m, 1] - p[i, 1],
+                                           nominal[i, 0] - perc_vel[i, m, 0], nominal[i, 1] - perc_vel[i, m, 1],
+                                           eta, prot_r, q_clip, approach_gate, avoiding, axis_factor)
                     elif law == LAW_APF and known[i, m]:
                         Xx = p[i, 0] - perc_pos[i, m, 0]
                         Xy = p[i, 1] - perc_pos[i, m, 1]

@@ -29,15 +29,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from reformation.sim._kernel import _sqrt_le, _sqrt_lt
+from reformation.sim._kernel import _sqrt_le, _sqrt_lt, sign_push
 
 _INF = np.inf
 _FAR = -(1 << 40)          # the cell index of a coordinate no grid can reach
-
-
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
-def _sgn0(x):
-    return 1.0 if x >= 0 else -1.0
 
 
 @njit(cache=True, nogil=True, error_model='numpy', inline='always')
@@ -157,6 +152,39 @@ def _nearest_in_grid(x, y, pts, x0, y0, h, nx, ny, start, items, skip):
 # --- agent-obstacle neighbour lists ------------------------------------------------------------
 
 
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _obstacles_near(x, y, rad, o, x0, y0, h, nx, ny, start, items, out, at):
+    """The obstacles within ``rad`` of ``(x, y)`` (the cells it reaches), written to
+    ``out[at:]`` unless ``out`` is empty; returns how many."""
+    reach = int(math.ceil(rad / h + 1e-9))  # noqa: RUF046
+    cx, cy = _cell_of(x, x0, h), _cell_of(y, y0, h)
+    n = 0
+    for gy in range(max(cy - reach, 0), min(cy + reach, ny - 1) + 1):
+        for gx in range(max(cx - reach, 0), min(cx + reach, nx - 1) + 1):
+            c = gy * nx + gx
+            for q in range(start[c], start[c + 1]):
+                j = items[q]
+                dx = o[j, 0] - x
+                dy = o[j, 1] - y
+                if _le(dx * dx + dy * dy, rad):
+                    if out.shape[0]:
+                        out[at + n] = j
+                    n += 1
+    return n
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _sort_run(a, lo, hi):
+    """``a[lo:hi]`` sorted in place (insertion sort: a few members each)."""
+    for k in range(lo + 1, hi):
+        v = a[k]
+        b = k - 1
+        while b >= lo and a[b] > v:
+            a[b + 1] = a[b]
+            b -= 1
+        a[b + 1] = v
+
+
 @njit(cache=True, nogil=True, error_model='numpy', parallel=True)
 def obstacle_lists(p, o, floor_radius, skin, h_target):
     """Each agent's obstacles within ``inflated(max(nearest, floor_radius) + 2 skin)`` at the
@@ -165,51 +193,19 @@ def obstacle_lists(p, o, floor_radius, skin, h_target):
     x0, y0, h, nx, ny, start, items = grid_build(o, h_target, max(4 * M, 16))
     radius = np.empty(N)
     count = np.zeros(N + 1, np.int64)
+    none = np.zeros(0, np.int64)
     for i in prange(N):
         x, y = p[i, 0], p[i, 1]
         near = math.sqrt(_nearest_in_grid(x, y, o, x0, y0, h, nx, ny, start, items, -1))
-        rad = inflated(max(near, floor_radius) + 2 * skin)
-        radius[i] = rad
-        reach = int(math.ceil(rad / h + 1e-9))  # noqa: RUF046
-        cx, cy = _cell_of(x, x0, h), _cell_of(y, y0, h)
-        n_in = 0
-        for gy in range(max(cy - reach, 0), min(cy + reach, ny - 1) + 1):
-            for gx in range(max(cx - reach, 0), min(cx + reach, nx - 1) + 1):
-                c = gy * nx + gx
-                for q in range(start[c], start[c + 1]):
-                    j = items[q]
-                    dx = o[j, 0] - x
-                    dy = o[j, 1] - y
-                    if _le(dx * dx + dy * dy, rad):
-                        n_in += 1
-        count[i + 1] = n_in
+        radius[i] = inflated(max(near, floor_radius) + 2 * skin)
+        count[i + 1] = _obstacles_near(x, y, radius[i], o, x0, y0, h, nx, ny, start, items, none, 0)
     for i in range(N):
         count[i + 1] += count[i]
     members = np.empty(count[N], np.int64)
     for i in prange(N):
-        x, y = p[i, 0], p[i, 1]
-        rad = radius[i]
-        reach = int(math.ceil(rad / h + 1e-9))  # noqa: RUF046
-        cx, cy = _cell_of(x, x0, h), _cell_of(y, y0, h)
-        at = count[i]
-        for gy in range(max(cy - reach, 0), min(cy + reach, ny - 1) + 1):
-            for gx in range(max(cx - reach, 0), min(cx + reach, nx - 1) + 1):
-                c = gy * nx + gx
-                for q in range(start[c], start[c + 1]):
-                    j = items[q]
-                    dx = o[j, 0] - x
-                    dy = o[j, 1] - y
-                    if _le(dx * dx + dy * dy, rad):
-                        members[at] = j
-                        at += 1
         lo = count[i]
-        for a in range(lo + 1, at):                     # insertion sort: a few members each
-            v = members[a]
-            b = a - 1
-            while b >= lo and members[b] > v:
-                members[b + 1] = members[b]
-                b -= 1
-            members[b + 1] = v
+        at = lo + _obstacles_near(p[i, 0], p[i, 1], radius[i], o, x0, y0, h, nx, ny, start, items, members, lo)
+        _sort_run(members, lo, at)
     return count, members
 
 
@@ -273,13 +269,7 @@ def agent_pairs(p, radius):
         at = lo + _pairs_of(i, p, radius, x0, y0, h, nx, ny, start, items, pj, lo)
         for a in range(lo, at):
             pi[a] = i
-        for a in range(lo + 1, at):                     # insertion sort: a few each
-            v = pj[a]
-            b = a - 1
-            while b >= lo and pj[b] > v:
-                pj[b + 1] = pj[b]
-                b -= 1
-            pj[b + 1] = v
+        _sort_run(pj, lo, at)
     return pi, pj
 
 
@@ -459,26 +449,6 @@ def sample(p, o, ostart, members, radius, t, key, spos, stime, svel, scount):
     return nkey, npos, ntime, nvel, ncount
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
-def _push(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor):
-    """Eqs. (4)-(8) of one pair (:func:`reformation.avoidance.sign_laws.sign_push`)."""
-    cross = Vx * Py - Vy * Px if avoiding else Px * Vy - Py * Vx
-    s = _sgn0(cross)
-    if axis_factor:
-        H, J = _sgn0(Px * Vx * Vy), _sgn0(Py * Vy * Vx)
-    else:
-        H, J = _sgn0(Vy), _sgn0(Vx)
-    mc = Px * Vy - Py * Vx
-    speed = math.sqrt(Vx * Vx + Vy * Vy)
-    dm = abs(mc) / speed if speed > 1e-12 else _INF
-    gate = dm <= prot
-    if approach_gate:
-        gate = gate and (Px * Vx + Py * Vy) > 0
-    if not gate:
-        return 0.0, 0.0
-    return gain * (s * H) / max(abs(Px), q), gain * (-s * J) / max(abs(Py), q)
-
-
 @njit(cache=True, nogil=True, error_model='numpy')
 def avoidance(p, nominal, t, oracle, key, spos, stime, svel, scount, M, o, ov, ostart, members, radius,
               law, gain, prot, q, approach_gate, avoiding, axis_factor, u_obs):
@@ -498,7 +468,7 @@ def avoidance(p, nominal, t, oracle, key, spos, stime, svel, scount, M, o, ov, o
                 dy = o[j, 1] - p[i, 1]
                 if not _le(dx * dx + dy * dy, radius):
                     continue
-                a, b = _push(o[j, 0] - p[i, 0], o[j, 1] - p[i, 1], nominal[i, 0] - ov[j, 0], nominal[i, 1] - ov[j, 1],
+                a, b = sign_push(o[j, 0] - p[i, 0], o[j, 1] - p[i, 1], nominal[i, 0] - ov[j, 0], nominal[i, 1] - ov[j, 1],
                              gain, prot, q, approach_gate, avoiding, axis_factor)
                 u_obs[i, 0] += a
                 u_obs[i, 1] += b
@@ -510,7 +480,7 @@ def avoidance(p, nominal, t, oracle, key, spos, stime, svel, scount, M, o, ov, o
         dt = t - stime[k]
         x = spos[k, 0] + svel[k, 0] * dt
         y = spos[k, 1] + svel[k, 1] * dt
-        a, b = _push(x - p[i, 0], y - p[i, 1], nominal[i, 0] - svel[k, 0], nominal[i, 1] - svel[k, 1],
+        a, b = sign_push(x - p[i, 0], y - p[i, 1], nominal[i, 0] - svel[k, 0], nominal[i, 1] - svel[k, 1],
                      gain, prot, q, approach_gate, avoiding, axis_factor)
         u_obs[i, 0] += a
         u_obs[i, 1] += b

@@ -153,52 +153,35 @@ def atlas_figures(table, x: str, y: str, out_prefix, *, formats=("png",)) -> lis
     cells = atlas_cells(table, x, y)
     laws = list(cells)
     out_prefix = Path(out_prefix)
-    paths = []
-    cols = min(3, len(laws))
-    rows = -(-len(laws) // cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), layout="constrained", squeeze=False)
-    for ax, law in zip(axes.flat, laws):
-        c = cells[law]
-        im = _heat(ax, c, c["collision"], 0.0, 1.0, "viridis")
-        _iso(ax, c, c["collision"])
-        ax.set_title(f"{law}: P(collision)")
-        ax.set_xlabel(_label(x))
-        ax.set_ylabel(_label(y))
-    for ax in list(axes.flat)[len(laws):]:
-        ax.set_visible(False)
-    fig.colorbar(im, ax=axes, shrink=0.8, label="collision probability (white: 5% and 50% iso-lines)")
-    paths += _save(fig, out_prefix.with_name(out_prefix.name + "-collision"), formats, plt)
-    base = laws[0]
-    others = laws[1:]
+
+    def maps(shown, values, lo, hi, cmap, title, label, iso, suffix):
+        """One heat map per law of ``shown`` (``values(c)`` of its cells), in one figure."""
+        cols = min(3, len(shown))
+        rows = -(-len(shown) // cols)
+        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), layout="constrained", squeeze=False)
+        for ax, law in zip(axes.flat, shown):
+            c = cells[law]
+            im = _heat(ax, c, values(c), lo, hi, cmap)
+            if iso:
+                _iso(ax, c, values(c))
+            ax.set_title(title(law))
+            ax.set_xlabel(_label(x))
+            ax.set_ylabel(_label(y))
+        for ax in list(axes.flat)[len(shown):]:
+            ax.set_visible(False)
+        fig.colorbar(im, ax=axes, shrink=0.8, label=label)
+        return _save(fig, out_prefix.with_name(out_prefix.name + suffix), formats, plt)
+
+    paths = maps(laws, lambda c: c["collision"], 0.0, 1.0, "viridis", lambda law: f"{law}: P(collision)",
+                 "collision probability (white: 5% and 50% iso-lines)", True, "-collision")
+    base, others = laws[0], laws[1:]
     if others:
-        cols = min(3, len(others))
-        rows = -(-len(others) // cols)
-        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), layout="constrained", squeeze=False)
-        for ax, law in zip(axes.flat, others):
-            c = cells[law]
-            im = _heat(ax, c, c["collision"] - cells[base]["collision"], -1.0, 1.0, "RdBu_r")
-            ax.set_title(f"{law} - {base}")
-            ax.set_xlabel(_label(x))
-            ax.set_ylabel(_label(y))
-        for ax in list(axes.flat)[len(others):]:
-            ax.set_visible(False)
-        fig.colorbar(im, ax=axes, shrink=0.8, label=f"collision probability minus {base}'s (blue: safer)")
-        paths += _save(fig, out_prefix.with_name(out_prefix.name + "-difference"), formats, plt)
+        paths += maps(others, lambda c: c["collision"] - cells[base]["collision"], -1.0, 1.0, "RdBu_r",
+                      lambda law: f"{law} - {base}", f"collision probability minus {base}'s (blue: safer)", False,
+                      "-difference")
     if links_broke(table):
-        cols = min(3, len(laws))
-        rows = -(-len(laws) // cols)
-        fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.4 * rows), layout="constrained", squeeze=False)
-        for ax, law in zip(axes.flat, laws):
-            c = cells[law]
-            im = _heat(ax, c, c["break"], 0.0, 1.0, "magma")
-            _iso(ax, c, c["break"])
-            ax.set_title(f"{law}: P(link break)")
-            ax.set_xlabel(_label(x))
-            ax.set_ylabel(_label(y))
-        for ax in list(axes.flat)[len(laws):]:
-            ax.set_visible(False)
-        fig.colorbar(im, ax=axes, shrink=0.8, label="link-break probability (white: 5% and 50% iso-lines)")
-        paths += _save(fig, out_prefix.with_name(out_prefix.name + "-links"), formats, plt)
+        paths += maps(laws, lambda c: c["break"], 0.0, 1.0, "magma", lambda law: f"{law}: P(link break)",
+                      "link-break probability (white: 5% and 50% iso-lines)", True, "-links")
     return paths
 
 

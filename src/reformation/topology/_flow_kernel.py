@@ -189,6 +189,34 @@ def root_round(n, r, order, outside, best, budget, k_in,
 
 
 @njit(cache=True, nogil=True)
+def _merged_scan(order, src, skip, sinks, n_sinks, best, budget, tail, head, out_ptr, out_arc, in_ptr, in_arc,
+                 cap, flow, mark, via, queue, dirty, touched, state):
+    """The merged-source scan of :func:`in_connectivity` and :func:`merged_connectivity`: for
+    each agent ``w`` of ``order`` neither a source nor skipped, ``maxflow(src -> w and
+    sinks[1:n_sinks])`` cut off at the running ``best``, then ``w`` joins the sources.
+    Returns ``(best, budget left)``; a negative budget means undecided."""
+    nt = 0
+    stamp = state[0]
+    for j in range(len(order)):
+        w = order[j]
+        if src[w] or skip[w]:
+            continue
+        sinks[0] = w
+        found, stamp, nt, budget = _flow_upto(best, sinks, n_sinks, src, tail, head, out_ptr, out_arc, in_ptr,
+                                              in_arc, cap, flow, mark, stamp, via, queue, dirty, touched, nt, budget)
+        if budget < 0:
+            nt = _reset(flow, dirty, touched, nt)
+            state[0] = stamp
+            return best, budget
+        if found < best:
+            best = found
+        nt = _reset(flow, dirty, touched, nt)
+        src[w] = 1
+    state[0] = stamp
+    return best, budget
+
+
+@njit(cache=True, nogil=True)
 def in_connectivity(n, r, outside, order, best, budget, tail, head, out_ptr, out_arc, in_ptr, in_arc, cap,
                     flow, mark, via, queue, dirty, touched, state):
     """``min(best, min d_out(W))`` over the sets ``W`` that hold ``outside`` and some agent and
@@ -205,25 +233,8 @@ def in_connectivity(n, r, outside, order, best, budget, tail, head, out_ptr, out
     for i in range(n_out):
         skip[outside[i]] = 1
         sinks[i + 1] = outside[i]
-    nt = 0
-    stamp = state[0]
-    for j in range(len(order)):
-        w = order[j]
-        if w == r or skip[w]:
-            continue
-        sinks[0] = w
-        found, stamp, nt, budget = _flow_upto(best, sinks, n_out + 1, src, tail, head, out_ptr, out_arc, in_ptr,
-                                              in_arc, cap, flow, mark, stamp, via, queue, dirty, touched, nt, budget)
-        if budget < 0:
-            nt = _reset(flow, dirty, touched, nt)
-            state[0] = stamp
-            return best, budget
-        if found < best:
-            best = found
-        nt = _reset(flow, dirty, touched, nt)
-        src[w] = 1
-    state[0] = stamp
-    return best, budget
+    return _merged_scan(order, src, skip, sinks, n_out + 1, best, budget, tail, head, out_ptr, out_arc, in_ptr,
+                        in_arc, cap, flow, mark, via, queue, dirty, touched, state)
 
 
 @njit(cache=True, nogil=True)
@@ -235,26 +246,8 @@ def merged_connectivity(n, sources, order, best, budget, tail, head, out_ptr, ou
     src = np.zeros(n, np.uint8)
     for i in range(len(sources)):
         src[sources[i]] = 1
-    sinks = np.empty(1, np.int64)
-    nt = 0
-    stamp = state[0]
-    for j in range(len(order)):
-        v = order[j]
-        if src[v]:
-            continue
-        sinks[0] = v
-        found, stamp, nt, budget = _flow_upto(best, sinks, 1, src, tail, head, out_ptr, out_arc, in_ptr, in_arc,
-                                              cap, flow, mark, stamp, via, queue, dirty, touched, nt, budget)
-        if budget < 0:
-            nt = _reset(flow, dirty, touched, nt)
-            state[0] = stamp
-            return best, budget
-        if found < best:
-            best = found
-        nt = _reset(flow, dirty, touched, nt)
-        src[v] = 1
-    state[0] = stamp
-    return best, budget
+    return _merged_scan(order, src, np.zeros(n, np.uint8), np.empty(1, np.int64), 1, best, budget, tail, head,
+                        out_ptr, out_arc, in_ptr, in_arc, cap, flow, mark, via, queue, dirty, touched, state)
 
 
 @njit(cache=True, nogil=True)

@@ -174,6 +174,19 @@ class _Residual:
                     queue.append(y)
         return False, list(via)
 
+    def upto(self, limit, sink, is_source, budget) -> tuple[int, list[int] | None, int]:
+        """Augmenting paths to ``sink``, one at a time, until ``limit`` are found or none is left:
+        ``(found, visited, budget left)``, ``visited`` the last search's (the sink side when it
+        failed); a negative budget means the work ran out (the caller resets and stops)."""
+        found, visited = 0, None
+        while found < limit:
+            ok, visited = self.augment(sink, is_source)
+            budget -= self.last_visits
+            if budget < 0 or not ok:
+                break
+            found += 1
+        return found, visited, budget
+
     def _push(self, start: int, via: dict) -> list[int]:
         x = start
         while via[x] is not None:
@@ -331,31 +344,18 @@ def _root_round(g: SparseDigraph, res: _Residual, r: int, best: int, budget: int
         if y == r or y in skip:
             continue
         if quick is not None:
-            need, got = best - k_in, 0
-            while got < need:
-                ok, _ = quick.augment(y, outside_y)
-                budget -= quick.last_visits
-                if budget < 0:
-                    quick.reset()
-                    return best, budget, side
-                if not ok:
-                    break
-                got += 1
+            need = best - k_in
+            got, _, budget = quick.upto(need, y, outside_y, budget)
             quick.reset()
+            if budget < 0:
+                return best, budget, side
             if got >= need:
                 src[n + y] = 1
                 continue
-        found = 0
-        visited = None
-        while found < best:
-            ok, visited = res.augment([n + y] + sinks if sinks else n + y, is_source)
-            budget -= res.last_visits
-            if budget < 0:
-                res.reset()
-                return best, budget, side
-            if not ok:
-                break
-            found += 1
+        found, visited, budget = res.upto(best, [n + y] + sinks if sinks else n + y, is_source, budget)
+        if budget < 0:
+            res.reset()
+            return best, budget, side
         if found < best:
             best, side = found, visited
         res.reset()
@@ -396,16 +396,10 @@ def _in_connectivity(res: _Residual, r: int, outside, order, best: int, budget: 
     for w in order.tolist():
         if w == r or w in skip:
             continue
-        found = 0
-        while found < best:
-            ok, _ = res.augment([w] + sinks, src.__contains__)
-            budget -= res.last_visits
-            if budget < 0:
-                res.reset()
-                return best, budget
-            if not ok:
-                break
-            found += 1
+        found, _, budget = res.upto(best, [w] + sinks, src.__contains__, budget)
+        if budget < 0:
+            res.reset()
+            return best, budget
         best = min(best, found)
         res.reset()
         src.add(w)
@@ -577,16 +571,10 @@ class _PythonSearch:
         for v in order:
             if src[v]:
                 continue
-            found = 0
-            while found < best:
-                ok, _ = res.augment(v, is_source)
-                budget -= res.last_visits
-                if budget < 0:
-                    res.reset()
-                    return best, budget
-                if not ok:
-                    break
-                found += 1
+            found, _, budget = res.upto(best, v, is_source, budget)
+            if budget < 0:
+                res.reset()
+                return best, budget
             best = min(best, found)
             res.reset()
             src[v] = 1
