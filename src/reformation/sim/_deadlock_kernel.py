@@ -1,20 +1,19 @@
-"""``deadlocked_agents`` on recorded positions, compiled (numba): the rule of
-:mod:`reformation.metrics.deadlock` frame by frame, for the compiled engine (whose kernel
-records the positions and computes the other default metrics itself)."""
+"""``deadlocked_agents`` on recorded positions, compiled (numba): the compiled engine's own
+rule (:func:`reformation.sim._kernel.deadlock_step`, which its kernel applies frame by frame)
+over a whole trajectory, for checking it against :mod:`reformation.metrics.deadlock`."""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
+
+from reformation.sim._kernel import deadlock_step
 
 
 @njit(cache=True, nogil=True, error_model='numpy')
 def deadlocked(traj, ref, window, distance, progress, out):
     """``out[b]`` = the agents of episode ``b`` deadlocked at some frame: ``traj`` ``(B, T, N, 2)``
-    positions, ``ref`` ``(T, N, 2)`` the references (the same operations, in the same order, as
-    :class:`reformation.metrics.deadlock.Deadlock`)."""
+    positions, ``ref`` ``(T, N, 2)`` the references."""
     B, T, N = traj.shape[0], traj.shape[1], traj.shape[2]
     for b in range(B):
         count = 0
@@ -24,22 +23,10 @@ def deadlocked(traj, ref, window, distance, progress, out):
             px = py = 0.0
             dead = False
             for k in range(T):
-                x, y = traj[b, k, i, 0], traj[b, k, i, 1]
-                dx = x - ref[k, i, 0]
-                dy = y - ref[k, i, 1]
-                d = math.sqrt(dx * dx + dy * dy)
-                if d > distance:
-                    mx, my = x - px, y - py
-                    if math.isnan(peak) or d < peak - progress or math.sqrt(mx * mx + my * my) > distance:
-                        peak = d
-                        since = k
-                        px, py = x, y
-                    elif d > peak:
-                        peak = d
-                    if k - since >= window:
-                        dead = True
-                else:
-                    peak = np.nan
+                peak, since, px, py, now = deadlock_step(k, traj[b, k, i, 0], traj[b, k, i, 1], ref[k, i, 0],
+                                                         ref[k, i, 1], distance, distance * distance, progress,
+                                                         window, peak, since, px, py)
+                dead = dead or now
             if dead:
                 count += 1
         out[b] = count

@@ -21,10 +21,11 @@ from numba import njit
 
 (I_N, I_M, I_E, I_L, I_STEPS, I_LEADER, I_FEEDFORWARD, I_DWELL, I_SAMPLE_EVERY, I_ORACLE, I_LOSS_MODEL,
  I_HOLD, I_DELAY, I_IDEAL, I_LAW, I_APPROACH_GATE, I_AVOIDING, I_AXIS_FACTOR, I_DYNAMICS, I_MEMORYLESS,
- I_COUNT) = range(21)
+ I_DEADLOCK_WINDOW, I_COUNT) = range(22)
 (F_DT, F_GAIN, F_TRACKING, F_RC, F_HYST, F_R, F_NOISE, F_MISSED, F_LOSS_P, F_G2B, F_B2G, F_LOSS_GOOD,
  F_LOSS_BAD, F_ETA, F_PROT, F_Q, F_APF_K, F_APF_RHO0, F_APF_KV, F_APF_MAX, F_L, F_VMAX, F_WMAX,
- F_AGENT_RADIUS, F_METRIC_PROT, F_SETTLE_TOL, F_RESTORE_TOL, F_COUNT) = range(28)
+ F_AGENT_RADIUS, F_METRIC_PROT, F_SETTLE_TOL, F_RESTORE_TOL, F_DEADLOCK_DISTANCE, F_DEADLOCK_PROGRESS,
+ F_COUNT) = range(30)
 
 LAW_NONE, LAW_SIGN, LAW_APF = 0, 1, 2
 LOSS_NONE, LOSS_BERNOULLI, LOSS_GILBERT_ELLIOTT = 0, 1, 2
@@ -35,7 +36,7 @@ STATIC, LINEAR, CIRCULAR, POLYLINE = 0, 1, 2, 3         # reformation.core.track
 (O_MIN_CLEARANCE, O_MIN_SEP, O_SETTLE_TIME, O_PEAK, O_PEAK_AFTER, O_FINAL_EMAX, O_SUM_MAX, O_SUM_RMS,
  O_FIRST_BREAK, O_WITHIN_SINCE, O_ALL_UP_SINCE, O_F_COUNT) = range(12)
 (O_COLLISIONS, O_COLLISION_STEPS, O_AGENT_COLLISIONS, O_MAX_OUTAGE, O_MAX_LINK_OUTAGE, O_LOST, O_SENT,
- O_MAX_LOSS, O_FINAL_ALL_UP, O_ARCS_DOWN_END, O_I_COUNT) = range(11)
+ O_MAX_LOSS, O_FINAL_ALL_UP, O_ARCS_DOWN_END, O_DEADLOCKED, O_I_COUNT) = range(12)
 # per-agent outputs (out_agent_f[..., c], out_agent_i[..., c]); per-arc and per-link counts
 A_MIN_CLEARANCE, A_EFFORT, A_PATH, A_F_COUNT = range(4)
 A_PROTECTION_STEPS, A_AVOID_STEPS, A_I_COUNT = range(3)
@@ -192,6 +193,37 @@ def _sqrt_lt(d2, r, r2):
 
 
 @njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _sqrt_gt(d2, r, r2):
+    """``sqrt(d2) > r`` exactly as computed with the square root (see :func:`_sqrt_le`); false
+    for a NaN ``d2``, as the comparison is."""
+    if d2 > r2 * _HIGH:
+        return True
+    if d2 < r2 * _LOW:
+        return False
+    return math.sqrt(d2) > r
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def deadlock_step(k, x, y, rx, ry, distance, distance2, progress, window, peak, since, px, py):
+    """One frame ``k`` of the rule of :mod:`reformation.metrics.deadlock` for one agent at
+    ``(x, y)``, its reference at ``(rx, ry)``: from its stall (``peak``, NaN for none; ``since``;
+    the stall's place ``(px, py)``) the new stall and whether it is deadlocked at this frame
+    (the same operations, in the same order, as :class:`~reformation.metrics.deadlock.Deadlock`)."""
+    dx = x - rx
+    dy = y - ry
+    d2 = dx * dx + dy * dy
+    if not _sqrt_gt(d2, distance, distance2):            # near the reference: no stall
+        return np.nan, since, px, py, False
+    d = math.sqrt(d2)
+    mx, my = x - px, y - py
+    if math.isnan(peak) or d < peak - progress or math.sqrt(mx * mx + my * my) > distance:
+        peak, since, px, py = d, k, x, y
+    elif d > peak:
+        peak = d
+    return peak, since, px, py, k - since >= window
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
 def _wrap_angle(a):
     """``reformation.dynamics.base.wrap_angle`` of one angle."""
     if a > -math.pi and a <= math.pi:
@@ -214,11 +246,18 @@ def _sinc_half(phi):
 @njit(cache=True, nogil=True, error_model='numpy')
 def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, stop_tx, ref_pos, ref_vel,
                  kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg, seg_len, cum,
-                 obstacle_radius, pos0, head0, out_f, out_i, out_agent_f, out_agent_i, out_arc, out_link, traj):
+                 obstacle_radius, pos0, head0, reference, out_f, out_i, out_agent_f, out_agent_i, out_arc, out_link,
+                 traj):
     """Episodes ``b0 .. b1 - 1``, each from its start to ``simulation.steps``, drawing from
     ``gen`` in the order of :func:`reformation.sim.step.step`; results into the ``out_*``
-    arrays at row ``b``; ``traj`` ``(B, steps + 1, N, 2)``, unless it is empty, gets the
-    positions at every step."""
+    arrays at row ``b``; ``reference`` ``(steps + 1, N, 2)``: every agent's place in the
+    formation the leader's reference carries (for ``deadlocked_agents``); ``traj``
+    ``(B, steps + 1, N, 2)``, unless it is empty, gets the positions at every step.
+
+    Each quantity is computed once per step where several stages use it (the squared distances
+    of agent pairs serve the links and the separation metric, those of agents and obstacles the
+    sensing and the proximity metrics), and the link metrics are recounted only at a step where
+    some arc changed; the arithmetic of each value is the NumPy engine's."""
     keep = traj.shape[0] > 0
     N, M, E, L = ip[I_N], ip[I_M], ip[I_E], ip[I_L]
     steps, leader = ip[I_STEPS], ip[I_LEADER]
@@ -227,6 +266,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     law = ip[I_LAW]
     ideal = ip[I_IDEAL] == 1
     noise, missed_p = fp[F_NOISE], fp[F_MISSED]
+    draws_sensing = noise > 0 or missed_p > 0
     loss_model = ip[I_LOSS_MODEL]
     n_pairs = N * (N - 1) // 2
     Rc2, R2 = Rc * Rc, R * R
@@ -245,6 +285,8 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     metric_prot = fp[F_METRIC_PROT]
     metric_prot2 = metric_prot * metric_prot
     settle_tol, restore_tol = fp[F_SETTLE_TOL], fp[F_RESTORE_TOL]
+    window, dl_distance, dl_progress = ip[I_DEADLOCK_WINDOW], fp[F_DEADLOCK_DISTANCE], fp[F_DEADLOCK_PROGRESS]
+    dl_distance2 = dl_distance * dl_distance
     hit_r2 = np.empty(M)
     for m in range(M):
         hit_r2[m] = obstacle_radius[m] * obstacle_radius[m]
@@ -253,24 +295,28 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     path = np.empty(N)
     prot_steps = np.empty(N, np.int64)
     avoid_steps = np.empty(N, np.int64)
+    dl_peak = np.empty(N)
+    dl_since = np.empty(N, np.int64)
+    dl_place = np.empty((N, 2))
+    dl_dead = np.empty(N, np.bool_)
 
     p = np.empty((N, 2))
     theta = np.empty(N)
     xi = np.empty((N, 2))
-    nominal = np.empty((N, 2))
-    u_obs = np.empty((N, 2))
-    applied = np.empty((N, 2))
-    err = np.empty(N)
     err2 = np.empty(N)
     obs_pos = np.empty((M, 2))
     obs_vel = np.empty((M, 2))
-    d_arc = np.empty(E)
+    pd2 = np.empty(max(n_pairs, 1))              # squared distances of the agent pairs i < j, in that order
+    od2 = np.empty((N, M))                       # squared distances of agents and obstacles
+    arc_pair = np.empty(E, np.int64)             # the pair of arc e
+    for e in range(E):
+        i, j = min(arcs[e, 0], arcs[e, 1]), max(arcs[e, 0], arcs[e, 1])
+        arc_pair[e] = i * N - i * (i + 1) // 2 + (j - i - 1)
     up = np.empty(E, np.bool_)
     streak = np.empty(E, np.int64)
     prev_up = np.empty(E, np.bool_)
     active = np.empty(E, np.bool_)
     lost = np.empty(E, np.bool_)
-    silent = np.empty(E, np.bool_)
     value = np.empty((E, 2))
     term_x = np.empty(E)
     term_y = np.empty(E)
@@ -291,9 +337,6 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     in_range = np.empty((N, M), np.bool_)
     meas = np.empty((N, M, 2))
     missed = np.empty((N, M), np.bool_)
-    perc_pos = np.empty((N, M, 2))
-    perc_vel = np.empty((N, M, 2))
-    known = np.empty((N, M), np.bool_)
     in_hit = np.empty((N, M), np.bool_)
     in_agent_hit = np.empty(max(n_pairs, 1), np.bool_)
     link_down = np.empty(L, np.bool_)
@@ -316,6 +359,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                 history[h, i, 0] = p[i, 0] - offsets[i, 0]
                 history[h, i, 1] = p[i, 1] - offsets[i, 1]
         comm_k = 0
+        to_sample = 0                            # steps to the next sample (k % sample_every)
         for i in range(N):
             for m in range(M):
                 s_pos[i, m, 0] = s_pos[i, m, 1] = 0.0
@@ -331,6 +375,10 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
             path[i] = 0.0
             prot_steps[i] = 0
             avoid_steps[i] = 0
+            dl_peak[i] = np.nan
+            dl_since[i] = 0
+            dl_place[i, 0] = dl_place[i, 1] = 0.0
+            dl_dead[i] = False
         for e in range(E):
             out_arc[b, e, E_BREAKS] = 0
             out_arc[b, e, E_RECOVERIES] = 0
@@ -342,8 +390,8 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
         settled = False
         peak = peak_after = sum_max = sum_rms = 0.0
         emax = 0.0
-        all_up = True
         max_outage = max_link_outage = 0
+        outage = link_outage = 0
         first_break = np.nan
         n_lost = n_sent = max_loss = 0
         within_since = np.nan
@@ -357,40 +405,60 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
             # --- obstacles
             _tracks(b, t, kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg,
                     seg_len, cum, obs_pos, obs_vel)
-            # --- links, eq. (11)
-            for e in range(E):
-                dx = p[arcs[e, 0], 0] - p[arcs[e, 1], 0]
-                dy = p[arcs[e, 0], 1] - p[arcs[e, 1], 1]
-                d_arc[e] = dx * dx + dy * dy              # squared; compared through _sqrt_le
+            # --- the squared distances of this frame: agent pairs, agents and obstacles
+            q = 0
+            for i in range(N):
+                for j in range(i + 1, N):
+                    dx = p[i, 0] - p[j, 0]
+                    dy = p[i, 1] - p[j, 1]
+                    pd2[q] = dx * dx + dy * dy
+                    q += 1
+                for m in range(M):
+                    dx = obs_pos[m, 0] - p[i, 0]
+                    dy = obs_pos[m, 1] - p[i, 1]
+                    od2[i, m] = dx * dx + dy * dy
+            # --- links, eq. (11) (an arc's squared length is its pair's: the negation is exact)
+            changed = False
             if memoryless:
                 for e in range(E):
-                    up[e] = _sqrt_le(d_arc[e], Rc, Rc2)
+                    now = _sqrt_le(pd2[arc_pair[e]], Rc, Rc2)
+                    prev_up[e] = up[e]
+                    changed = changed or now != up[e]
+                    up[e] = now
             else:
                 for e in range(E):
-                    restorable = _sqrt_le(d_arc[e], hyst_r, hyst_r2)
+                    d2 = pd2[arc_pair[e]]
+                    restorable = _sqrt_le(d2, hyst_r, hyst_r2)
                     st = streak[e] + 1 if (not up[e]) and restorable else 0
                     if up[e]:
-                        now = _sqrt_le(d_arc[e], Rc, Rc2)
+                        now = _sqrt_le(d2, Rc, Rc2)
                     else:
                         now = restorable and st > dwell
+                    prev_up[e] = up[e]
+                    changed = changed or now != up[e]
                     up[e] = now
                     streak[e] = 0 if now else st
-            # --- sensing, eq. (3)
-            if oracle:
-                for i in range(N):
-                    for m in range(M):
-                        perc_pos[i, m, 0], perc_pos[i, m, 1] = obs_pos[m, 0], obs_pos[m, 1]
-                        perc_vel[i, m, 0], perc_vel[i, m, 1] = obs_vel[m, 0], obs_vel[m, 1]
-                        dx = obs_pos[m, 0] - p[i, 0]
-                        dy = obs_pos[m, 1] - p[i, 1]
-                        known[i, m] = _sqrt_le(dx * dx + dy * dy, R, R2)
-            else:
-                if k % sample_every == 0:
+            # --- sensing, eq. (3): samples (the perception itself is read where the law uses it)
+            sampling = to_sample == 0
+            to_sample = sample_every - 1 if sampling else to_sample - 1
+            if not oracle and sampling:
+                if not draws_sensing:
                     for i in range(N):
                         for m in range(M):
-                            dx = obs_pos[m, 0] - p[i, 0]
-                            dy = obs_pos[m, 1] - p[i, 1]
-                            in_range[i, m] = _sqrt_le(dx * dx + dy * dy, R, R2)
+                            if _sqrt_le(od2[i, m], R, R2):
+                                elapsed = t - s_time[i, m]
+                                if s_count[i, m] >= 1 and elapsed > 0:
+                                    s_vel[i, m, 0] = (obs_pos[m, 0] - s_pos[i, m, 0]) / elapsed
+                                    s_vel[i, m, 1] = (obs_pos[m, 1] - s_pos[i, m, 1]) / elapsed
+                                s_count[i, m] = min(s_count[i, m] + 1, 2)
+                                s_pos[i, m, 0], s_pos[i, m, 1] = obs_pos[m, 0], obs_pos[m, 1]
+                                s_time[i, m] = t
+                            else:
+                                s_count[i, m] = 0
+                else:
+                    for i in range(N):
+                        for m in range(M):
+                            in_range[i, m] = _sqrt_le(od2[i, m], R, R2)
                             meas[i, m, 0], meas[i, m, 1] = obs_pos[m, 0], obs_pos[m, 1]
                             missed[i, m] = False
                     if noise > 0:
@@ -417,24 +485,12 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                                 s_time[i, m] = t
                             elif not in_range[i, m]:
                                 s_count[i, m] = 0
-                for i in range(N):
-                    for m in range(M):
-                        known[i, m] = s_count[i, m] >= 2
-                        ago = t - s_time[i, m]
-                        perc_pos[i, m, 0] = s_pos[i, m, 0] + s_vel[i, m, 0] * ago
-                        perc_pos[i, m, 1] = s_pos[i, m, 1] + s_vel[i, m, 1] * ago
-                        perc_vel[i, m, 0], perc_vel[i, m, 1] = s_vel[i, m, 0], s_vel[i, m, 1]
-            # --- communication
+            # --- communication (and this step's packet counts)
             for i in range(N):
                 xi[i, 0] = p[i, 0] - offsets[i, 0]
                 xi[i, 1] = p[i, 1] - offsets[i, 1]
-            if ideal:
-                for e in range(E):
-                    active[e] = up[e]
-                    lost[e] = False
-                    silent[e] = False
-                    value[e, 0], value[e, 1] = xi[arcs[e, 1], 0], xi[arcs[e, 1], 1]
-            else:
+            lost_now = sent_now = loss_now = 0
+            if not ideal:
                 if span == 1:
                     slot = -1
                 else:
@@ -471,88 +527,131 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     else:
                         active[e] = delivered
                         value[e, 0], value[e, 1] = mx, my
-                    lost[e] = up[e] and sending and lost[e]
-                    silent[e] = up[e] and not sending
+                    was_lost = up[e] and sending and lost[e]
+                    silent = up[e] and not sending
+                    if was_lost:
+                        lost_now += 1
+                    if up[e] and not silent:
+                        sent_now += 1
+                    if was_lost or silent:
+                        loss_now += 1
                 comm_k += 1
-            # --- consensus, eq. (2), and the leader
-            # each receiver's terms summed as np.add.reduceat sums a segment: the first term
-            # plus the pairwise sum of the others (the NumPy engine's scatter_add)
-            for e in range(E):
-                i = arcs[e, 0]
-                a = 1.0 if active[e] else 0.0
-                term_x[e] = (value[e, 0] - xi[i, 0]) * a
-                term_y[e] = (value[e, 1] - xi[i, 1]) * a
-            for i in range(N):
-                lo, hi = first_arc[i], first_arc[i + 1]
-                if hi > lo:
-                    nominal[i, 0] = gain * (term_x[lo] + _pairwise_sum(term_x, lo + 1, hi - lo - 1))
-                    nominal[i, 1] = gain * (term_y[lo] + _pairwise_sum(term_y, lo + 1, hi - lo - 1))
-                else:
-                    nominal[i, 0] = 0.0
-                    nominal[i, 1] = 0.0
+            # --- per agent: consensus, eq. (2), and the leader; avoidance; the metrics of this
+            # frame (state before the step, command from it); dynamics; the step itself. Each
+            # agent's values depend on the others only through xi (a copy), the leader's
+            # position (kept here) and the squared distances computed above, so each agent
+            # moves as soon as its own values are done.
             rvx, rvy = ref_vel[k, 0], ref_vel[k, 1]
-            drive_x = rvx + tracking * (ref_pos[k, 0] - p[leader, 0])
-            drive_y = rvy + tracking * (ref_pos[k, 1] - p[leader, 1])
-            if feedforward:
-                for i in range(N):
-                    nominal[i, 0] = nominal[i, 0] + rvx
-                    nominal[i, 1] = nominal[i, 1] + rvy
-                nominal[leader, 0] += drive_x - rvx
-                nominal[leader, 1] += drive_y - rvy
-            else:
-                nominal[leader, 0] += drive_x
-                nominal[leader, 1] += drive_y
-            # --- avoidance
+            lx, ly = p[leader, 0], p[leader, 1]
+            drive_x = rvx + tracking * (ref_pos[k, 0] - lx)
+            drive_y = rvy + tracking * (ref_pos[k, 1] - ly)
+            olx, oly = offsets[leader, 0], offsets[leader, 1]
+            any_hit = False
+            emax = 0.0
             for i in range(N):
+                # consensus: each receiver's terms summed as np.add.reduceat sums a segment:
+                # the first term plus the pairwise sum of the others (the NumPy engine's
+                # scatter_add), which for fewer than 8 others is a sum from 0.0 in order
+                lo, hi = first_arc[i], first_arc[i + 1]
+                nx = ny = 0.0
+                if hi > lo:
+                    fx = fy = 0.0
+                    sx = sy = 0.0
+                    short = hi - lo - 1 < 8
+                    for e in range(lo, hi):
+                        if ideal:
+                            j = arcs[e, 1]
+                            a = 1.0 if up[e] else 0.0
+                            tx = (xi[j, 0] - xi[i, 0]) * a
+                            ty = (xi[j, 1] - xi[i, 1]) * a
+                        else:
+                            a = 1.0 if active[e] else 0.0
+                            tx = (value[e, 0] - xi[i, 0]) * a
+                            ty = (value[e, 1] - xi[i, 1]) * a
+                        if e == lo:
+                            fx, fy = tx, ty
+                        elif short:
+                            sx += tx
+                            sy += ty
+                        else:
+                            term_x[e], term_y[e] = tx, ty
+                    if not short:
+                        sx = _pairwise_sum(term_x, lo + 1, hi - lo - 1)
+                        sy = _pairwise_sum(term_y, lo + 1, hi - lo - 1)
+                    nx = gain * (fx + sx)
+                    ny = gain * (fy + sy)
+                if feedforward:
+                    nx = nx + rvx
+                    ny = ny + rvy
+                    if i == leader:
+                        nx += drive_x - rvx
+                        ny += drive_y - rvy
+                elif i == leader:
+                    nx += drive_x
+                    ny += drive_y
+                pix, piy = p[i, 0], p[i, 1]
+                # avoidance, on the perceived obstacles (oracle: the true ones in range;
+                # estimate: the last sample carried forward at the estimated velocity)
                 ux = uy = 0.0
-                first = True
-                for m in range(M):
-                    px, py = 0.0, 0.0
-                    if law == LAW_SIGN and known[i, m]:
-                        px, py = sign_push(perc_pos[i, m, 0] - p[i, 0], perc_pos[i, m, 1] - p[i, 1],
-                                           nominal[i, 0] - perc_vel[i, m, 0], nominal[i, 1] - perc_vel[i, m, 1],
-                                           eta, prot_r, q_clip, approach_gate, avoiding, axis_factor)
-                    elif law == LAW_APF and known[i, m]:
-                        Xx = p[i, 0] - perc_pos[i, m, 0]
-                        Xy = p[i, 1] - perc_pos[i, m, 1]
-                        rho = math.hypot(Xx, Xy)
-                        if rho <= apf_rho0:
-                            ex = Xx / (rho if rho > 0 else 1.0)
-                            ey = Xy / (rho if rho > 0 else 1.0)
-                            rf = max(rho, 1e-6)
-                            excess = 1.0 / rf - 1.0 / apf_rho0
-                            mag = apf_k * excess / (rf * rf)
-                            if apf_kv > 0:
-                                Vx = nominal[i, 0] - perc_vel[i, m, 0]
-                                Vy = nominal[i, 1] - perc_vel[i, m, 1]
-                                appr = max(0.0, -(ex * Vx + ey * Vy))
-                                mag = mag + apf_kv * appr * excess
-                            px, py = mag * ex, mag * ey
-                    if first:
-                        ux, uy = px, py
-                        first = False
-                    else:
-                        ux += px
-                        uy += py
-                if law == LAW_APF:
-                    nrm = math.hypot(ux, uy)
-                    if nrm > apf_max:
-                        sc = apf_max / nrm
-                        ux, uy = ux * sc, uy * sc
-                u_obs[i, 0], u_obs[i, 1] = ux, uy
-            # --- the metrics of this frame (state before the step, command from it)
-            for i in range(N):
-                rx = (p[i, 0] - p[leader, 0]) - (offsets[i, 0] - offsets[leader, 0])
-                ry = (p[i, 1] - p[leader, 1]) - (offsets[i, 1] - offsets[leader, 1])
-                err[i] = math.sqrt(rx * rx + ry * ry)
-                err2[i] = err[i] * err[i]
-            # --- dynamics (applied velocity into ``applied``, next state into p, theta)
-            for i in range(N):
+                if law != LAW_NONE:
+                    for m in range(M):
+                        if oracle:
+                            known = _sqrt_le(od2[i, m], R, R2)
+                            cx, cy = obs_pos[m, 0], obs_pos[m, 1]
+                            vx, vy = obs_vel[m, 0], obs_vel[m, 1]
+                        else:
+                            known = s_count[i, m] >= 2
+                            ago = t - s_time[i, m]
+                            vx, vy = s_vel[i, m, 0], s_vel[i, m, 1]
+                            cx = s_pos[i, m, 0] + vx * ago
+                            cy = s_pos[i, m, 1] + vy * ago
+                        px, py = 0.0, 0.0
+                        if known and law == LAW_SIGN:
+                            px, py = sign_push(cx - pix, cy - piy, nx - vx, ny - vy,
+                                               eta, prot_r, q_clip, approach_gate, avoiding, axis_factor)
+                        elif known:
+                            Xx = pix - cx
+                            Xy = piy - cy
+                            rho = math.hypot(Xx, Xy)
+                            if rho <= apf_rho0:
+                                ex = Xx / (rho if rho > 0 else 1.0)
+                                ey = Xy / (rho if rho > 0 else 1.0)
+                                rf = max(rho, 1e-6)
+                                excess = 1.0 / rf - 1.0 / apf_rho0
+                                mag = apf_k * excess / (rf * rf)
+                                if apf_kv > 0:
+                                    Vx = nx - vx
+                                    Vy = ny - vy
+                                    appr = max(0.0, -(ex * Vx + ey * Vy))
+                                    mag = mag + apf_kv * appr * excess
+                                px, py = mag * ex, mag * ey
+                        if m == 0:               # the pushes summed from the first (a -0.0 kept as NumPy's sum keeps it)
+                            ux, uy = px, py
+                        else:
+                            ux += px
+                            uy += py
+                    if law == LAW_APF:
+                        nrm = math.hypot(ux, uy)
+                        if nrm > apf_max:
+                            sc = apf_max / nrm
+                            ux, uy = ux * sc, uy * sc
+                # formation error and deadlock
+                rx = (pix - lx) - (offsets[i, 0] - olx)
+                ry = (piy - ly) - (offsets[i, 1] - oly)
+                ei = math.sqrt(rx * rx + ry * ry)
+                err2[i] = ei * ei
+                emax = ei if i == 0 else max(emax, ei)
+                pk, sn, px, py, dead = deadlock_step(k, pix, piy, reference[k, i, 0], reference[k, i, 1],
+                                                     dl_distance, dl_distance2, dl_progress, window, dl_peak[i],
+                                                     dl_since[i], dl_place[i, 0], dl_place[i, 1])
+                dl_peak[i], dl_since[i], dl_place[i, 0], dl_place[i, 1] = pk, sn, px, py
+                dl_dead[i] = dl_dead[i] or dead
+                # dynamics: the applied velocity (ax, ay), the next heading
                 stopped = t >= stop_move[i]
-                dxv = 0.0 if stopped else nominal[i, 0] + u_obs[i, 0]
-                dyv = 0.0 if stopped else nominal[i, 1] + u_obs[i, 1]
+                dxv = 0.0 if stopped else nx + ux
+                dyv = 0.0 if stopped else ny + uy
                 if not unicycle:
-                    applied[i, 0], applied[i, 1] = dxv, dyv
+                    ax, ay = dxv, dyv
                 else:
                     c, s = math.cos(theta[i]), math.sin(theta[i])
                     v = c * dxv + s * dyv
@@ -564,23 +663,19 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     sc = _sinc_half(phi)
                     across = ell * w
                     c2, s2 = math.cos(half), math.sin(half)
-                    applied[i, 0] = sc * (v * c2 - across * s2)
-                    applied[i, 1] = sc * (v * s2 + across * c2)
+                    ax = sc * (v * c2 - across * s2)
+                    ay = sc * (v * s2 + across * c2)
                     if stopped:
-                        applied[i, 0], applied[i, 1] = 0.0, 0.0
+                        ax, ay = 0.0, 0.0
                     elif k < steps:
                         theta[i] = _wrap_angle(theta[i] + phi)
-            # proximity (dense path); minima of squared distances (the root of the minimum is
-            # the minimum of the roots: sqrt is monotonic and correctly rounded)
-            if M > 0:
-                any_hit = False
-                for i in range(N):
+                # proximity; minima of squared distances (the root of the minimum is the
+                # minimum of the roots: sqrt is monotonic and correctly rounded)
+                if M > 0:
                     near2 = np.inf
                     prot = False
                     for m in range(M):
-                        dx = p[i, 0] - obs_pos[m, 0]
-                        dy = p[i, 1] - obs_pos[m, 1]
-                        d2 = dx * dx + dy * dy
+                        d2 = od2[i, m]
                         near2 = min(near2, d2)
                         hit = _sqrt_lt(d2, obstacle_radius[m], hit_r2[m])
                         if hit and (k == 0 or not in_hit[i, m]):
@@ -591,38 +686,43 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     min_d2_agent[i] = min(min_d2_agent[i], near2)
                     if prot and k < steps:          # times over the steps taken: not the final frame
                         prot_steps[i] += 1
-                if any_hit and k < steps:
-                    collision_steps += 1
-            if N > 1:
-                q = 0
-                for i in range(N):
-                    for j in range(i + 1, N):
-                        dx = p[i, 0] - p[j, 0]
-                        dy = p[i, 1] - p[j, 1]
-                        d2 = dx * dx + dy * dy
-                        min_d2_sep = min(min_d2_sep, d2)
-                        hit = _sqrt_lt(d2, agent_r, agent_r2)
-                        if hit and (k == 0 or not in_agent_hit[q]):
-                            agent_collisions += 1
-                        in_agent_hit[q] = hit
-                        q += 1
-            # effort, over the steps taken (the final frame's command is never applied)
-            for i in range(N if k < steps else 0):
-                ox, oy = u_obs[i, 0], u_obs[i, 1]
-                if ox != 0 or oy != 0:
-                    push = math.sqrt(ox * ox + oy * oy)
-                    if push > 0:
-                        avoid_steps[i] += 1
-                    effort[i] += push * dt
-                path[i] += math.sqrt(applied[i, 0] * applied[i, 0] + applied[i, 1] * applied[i, 1]) * dt
-            # settling
-            emax = err[0]
-            for i in range(1, N):
-                emax = max(emax, err[i])
-            all_up = True
-            for e in range(E):
-                all_up = all_up and up[e]
+                # effort, over the steps taken (the final frame's command is never applied); the step
+                if k < steps:
+                    if ux != 0 or uy != 0:
+                        push = math.sqrt(ux * ux + uy * uy)
+                        if push > 0:
+                            avoid_steps[i] += 1
+                        effort[i] += push * dt
+                    path[i] += math.sqrt(ax * ax + ay * ay) * dt
+                    p[i, 0] = pix + dt * ax
+                    p[i, 1] = piy + dt * ay
+            if any_hit and k < steps:
+                collision_steps += 1
+            for q in range(n_pairs):
+                d2 = pd2[q]
+                min_d2_sep = min(min_d2_sep, d2)
+                hit = _sqrt_lt(d2, agent_r, agent_r2)
+                if hit and (k == 0 or not in_agent_hit[q]):
+                    agent_collisions += 1
+                in_agent_hit[q] = hit
+            # link state: recounted at the first frame and wherever an arc changed
             before = settled
+            if k == 0 or changed:
+                for ll in range(L):
+                    link_down[ll] = False
+                outage = 0
+                for e in range(E):
+                    if not up[e]:
+                        link_down[link_of_arc[e]] = True
+                        outage += 1
+                link_outage = 0
+                for ll in range(L):
+                    if link_down[ll]:
+                        link_outage += 1
+            all_up = outage == 0
+            if ideal:
+                sent_now = E - outage
+            # settling
             if not before and emax <= settle_tol and all_up:
                 settle_time = t
                 settled = True
@@ -633,57 +733,30 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
             if before:
                 peak_after = max(peak_after, emax)
             # link events
-            for ll in range(L):
-                link_down[ll] = False
-            for e in range(E):
-                if not up[e]:
-                    link_down[link_of_arc[e]] = True
-            if k > 0:
-                changed = False
+            if k > 0 and changed:
+                any_broke = False
                 for e in range(E):
-                    if prev_up[e] != up[e]:
-                        changed = True
-                if changed:
-                    any_broke = False
-                    for e in range(E):
-                        if prev_up[e] and not up[e]:
-                            any_broke = True
-                            if before:
-                                out_arc[b, e, E_BREAKS] += 1
-                        if (not prev_up[e]) and up[e] and before:
-                            out_arc[b, e, E_RECOVERIES] += 1
-                    for ll in range(L):
-                        if (not prev_link_down[ll]) and link_down[ll]:
-                            if before:
-                                out_link[b, ll, K_BREAKS] += 1
-                            else:
-                                out_link[b, ll, K_TRANSIENT] += 1
-                    if before and any_broke and np.isnan(first_break):
-                        first_break = t
-            outage = 0
-            for e in range(E):
-                if not up[e]:
-                    outage += 1
-            link_outage = 0
-            for ll in range(L):
-                if link_down[ll]:
-                    link_outage += 1
+                    if prev_up[e] and not up[e]:
+                        any_broke = True
+                        if before:
+                            out_arc[b, e, E_BREAKS] += 1
+                    if (not prev_up[e]) and up[e] and before:
+                        out_arc[b, e, E_RECOVERIES] += 1
+                for ll in range(L):
+                    if (not prev_link_down[ll]) and link_down[ll]:
+                        if before:
+                            out_link[b, ll, K_BREAKS] += 1
+                        else:
+                            out_link[b, ll, K_TRANSIENT] += 1
+                if before and any_broke and np.isnan(first_break):
+                    first_break = t
             if before:
                 max_outage = max(max_outage, outage)
                 max_link_outage = max(max_link_outage, link_outage)
-            for e in range(E):
-                prev_up[e] = up[e]
-            for ll in range(L):
-                prev_link_down[ll] = link_down[ll]
+            if k == 0 or changed:
+                for ll in range(L):
+                    prev_link_down[ll] = link_down[ll]
             # communication loss
-            lost_now = sent_now = loss_now = 0
-            for e in range(E):
-                if lost[e]:
-                    lost_now += 1
-                if up[e] and not silent[e]:
-                    sent_now += 1
-                if lost[e] or silent[e]:
-                    loss_now += 1
             n_lost += lost_now
             n_sent += sent_now
             max_loss = max(max_loss, loss_now)
@@ -698,13 +771,9 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     all_up_since = t
             else:
                 all_up_since = np.nan
-            # --- advance
-            if k < steps:
-                for i in range(N):
-                    p[i, 0] = p[i, 0] + dt * applied[i, 0]
-                    p[i, 1] = p[i, 1] + dt * applied[i, 1]
 
         min_clear = np.inf
+        n_dead = 0
         for i in range(N):
             min_clear = min(min_clear, math.sqrt(min_d2_agent[i]))
             out_agent_f[b, i, A_MIN_CLEARANCE] = math.sqrt(min_d2_agent[i])
@@ -712,6 +781,8 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
             out_agent_f[b, i, A_PATH] = path[i]
             out_agent_i[b, i, A_PROTECTION_STEPS] = prot_steps[i]
             out_agent_i[b, i, A_AVOID_STEPS] = avoid_steps[i]
+            if dl_dead[i]:
+                n_dead += 1
         out_f[b, O_MIN_CLEARANCE] = min_clear
         out_f[b, O_MIN_SEP] = math.sqrt(min_d2_sep)
         out_f[b, O_SETTLE_TIME] = settle_time
@@ -731,11 +802,8 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
         out_i[b, O_LOST] = n_lost
         out_i[b, O_SENT] = n_sent
         out_i[b, O_MAX_LOSS] = max_loss
-        out_i[b, O_FINAL_ALL_UP] = 1 if all_up else 0
-        n_down = 0
-        for e in range(E):
-            if not up[e]:
-                n_down += 1
-        out_i[b, O_ARCS_DOWN_END] = n_down
+        out_i[b, O_FINAL_ALL_UP] = 1 if outage == 0 else 0
+        out_i[b, O_ARCS_DOWN_END] = outage
+        out_i[b, O_DEADLOCKED] = n_dead
         for ll in range(L):
             out_link[b, ll, K_DOWN_END] = 1 if link_down[ll] else 0

@@ -15,9 +15,7 @@ sensing with noise and missed samples; eq. (11) with hysteresis and dwell under 
 whitelist; packet loss (Bernoulli, Gilbert-Elliott), delay, drop and hold; agents that stop
 moving or transmitting; single-integrator and unicycle dynamics; obstacles on static,
 linear, circular and waypoint tracks (patrol and loop motions are looping waypoint tracks);
-every default metric (``deadlocked_agents`` from the positions the kernel records, a chunk
-of episodes at a time, by :mod:`reformation.sim._deadlock_kernel`; the wall metrics are
-``None`` and 0: no walls). Walls, the ``profile``, ``random_walk`` and bouncing tracks and
+every default metric (the wall metrics are ``None`` and 0: no walls). Walls, the ``profile``, ``random_walk`` and bouncing tracks and
 ``agents.non_reactive`` run on the NumPy engine. It needs the run to be
 recorded as metrics only (no trajectory) with the default metric set and no observers;
 dense neighbour search (the swarm paths are NumPy's); and, when the run draws random
@@ -54,9 +52,6 @@ _DYNAMICS = {"single_integrator": 0, "unicycle": 1}
 _LOSS = {"none": 0, "bernoulli": 1, "gilbert_elliott": 2}
 #: The obstacle tracks the kernel evaluates (patrol and loop motions are polylines that loop).
 _TRACK_KINDS = ("static", "linear", "circular", "polyline")
-#: Bytes of recorded positions each thread keeps at a time: the kernel records the positions of
-#: a chunk of episodes, from which ``deadlocked_agents`` is computed (the kernel has no deadlock).
-_TRAJECTORY_CHUNK_BYTES = 8_000_000
 
 
 def available() -> str | None:
@@ -161,9 +156,14 @@ def pack(model: Model) -> tuple[np.ndarray, np.ndarray]:
         fp[K.F_WMAX] = np.inf if dyn.max_turn_rate is None else dyn.max_turn_rate
     from reformation.sim.rollout import metric_context
 
+    from reformation.metrics.deadlock import deadlock_window
+
     ctx = metric_context(model, 1)
     fp[K.F_AGENT_RADIUS], fp[K.F_METRIC_PROT] = ctx.agent_radius, ctx.protection_radius
     fp[K.F_SETTLE_TOL], fp[K.F_RESTORE_TOL] = ctx.settle_tolerance, ctx.restore_tolerance
+    m = s.metrics
+    ip[K.I_DEADLOCK_WINDOW] = deadlock_window(m.deadlock_time, model.dt)
+    fp[K.F_DEADLOCK_DISTANCE], fp[K.F_DEADLOCK_PROGRESS] = m.deadlock_distance, m.deadlock_progress
     return ip, fp
 
 
@@ -203,16 +203,10 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
     gens = getattr(rng, "generators", None)
     own = gens is not None and draws_random_numbers(model)        # each episode from its own stream
     one = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0)   # never drawn from if not own
-    # deadlocked_agents from the recorded positions, a chunk of episodes at a time
-    from reformation.metrics.deadlock import deadlock_window
-    from reformation.sim._deadlock_kernel import deadlocked
     from reformation.sim.rollout import references
 
     reference = np.ascontiguousarray(references(model, times), float)              # (T, N, 2)
-    m = s.metrics
-    window = deadlock_window(m.deadlock_time, model.dt)
-    dead = np.zeros(B, np.int64)
-    chunk = max(1, _TRAJECTORY_CHUNK_BYTES // ((steps + 1) * max(N, 1) * 16))
+    no_traj = np.zeros((0, steps + 1, N, 2))
 
     def sliced(lo, hi):
         """The kernel's arguments for episodes lo .. hi - 1 as episodes 0 .. hi - lo - 1."""
@@ -223,16 +217,13 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
         return per, [o[lo:hi] for o in out]
 
     def run(lo, hi):
-        for c0 in range(lo, hi, chunk):
-            c1 = min(c0 + chunk, hi)
-            per, outs = sliced(c0, c1)
-            traj = positions[c0:c1] if positions is not None else np.zeros((c1 - c0, steps + 1, N, 2))
-            if own:
-                for b in range(c0, c1):
-                    K.run_episodes(b - c0, b - c0 + 1, gens[b], ip, fp, *per, *outs, traj)
-            else:
-                K.run_episodes(0, c1 - c0, one, ip, fp, *per, *outs, traj)
-            deadlocked(traj, reference, window, m.deadlock_distance, m.deadlock_progress, dead[c0:c1])
+        per, outs = sliced(lo, hi)
+        traj = positions[lo:hi] if positions is not None else no_traj
+        if own:
+            for b in range(lo, hi):
+                K.run_episodes(b - lo, b - lo + 1, gens[b], ip, fp, *per, reference, *outs, traj)
+        else:
+            K.run_episodes(0, hi - lo, one, ip, fp, *per, reference, *outs, traj)
 
     threads = _threads(threads, B)
     if threads == 1 or (not own and isinstance(rng, np.random.Generator) and draws_random_numbers(model)):
@@ -242,7 +233,7 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
         bounds = np.linspace(1, B, threads + 1).astype(int)    # compiling from two threads at once crashes
         with ThreadPoolExecutor(threads) as pool:
             list(pool.map(run, bounds[:-1], bounds[1:]))
-    return _table(model, metric_context(model, B), out, dead)
+    return _table(model, metric_context(model, B), out, out[1][:, K.O_DEADLOCKED])
 
 
 def _threads(threads, batch) -> int:
