@@ -110,63 +110,69 @@ def numpy_sum(a):
     return _pairwise_sum(a, 0, a.shape[0])
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
-def _tracks(b, t, kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg, seg_len,
-            cum, pos, vel):
-    """The obstacles' exact positions and velocities at ``t`` (``reformation.core.tracks.evaluate``)."""
+@njit(cache=True, nogil=True, error_model='numpy')
+def _tracks(b, k0, k1, dt, kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg,
+            seg_len, cum, pos, vel):
+    """The obstacles' exact positions and velocities (``reformation.core.tracks.evaluate``) at
+    ``t = k dt`` for ``k = k0 .. k1 - 1``, into ``pos[k - k0]``, ``vel[k - k0]``."""
     M = kind.shape[0]
     nseg = seg.shape[1]
-    for m in range(M):
-        k = kind[m]
-        if k == STATIC:
-            pos[m, 0], pos[m, 1] = origin[b, m, 0], origin[b, m, 1]
-            vel[m, 0], vel[m, 1] = 0.0, 0.0
-        elif k == LINEAR:
-            elapsed = max(t - t0[b, m], 0.0)
-            pos[m, 0] = origin[b, m, 0] + tvel[b, m, 0] * elapsed
-            pos[m, 1] = origin[b, m, 1] + tvel[b, m, 1] * elapsed
-            if t >= t0[b, m]:
-                vel[m, 0], vel[m, 1] = tvel[b, m, 0], tvel[b, m, 1]
+    for kk in range(k1 - k0):
+        t = (k0 + kk) * dt
+        for m in range(M):
+            kd = kind[m]
+            if kd == STATIC:
+                pos[kk, m, 0], pos[kk, m, 1] = origin[b, m, 0], origin[b, m, 1]
+                vel[kk, m, 0], vel[kk, m, 1] = 0.0, 0.0
+            elif kd == LINEAR:
+                elapsed = max(t - t0[b, m], 0.0)
+                pos[kk, m, 0] = origin[b, m, 0] + tvel[b, m, 0] * elapsed
+                pos[kk, m, 1] = origin[b, m, 1] + tvel[b, m, 1] * elapsed
+                if t >= t0[b, m]:
+                    vel[kk, m, 0], vel[kk, m, 1] = tvel[b, m, 0], tvel[b, m, 1]
+                else:
+                    vel[kk, m, 0], vel[kk, m, 1] = 0.0, 0.0
+            elif kd == CIRCULAR:
+                angle = omega[b, m] * t + phase[b, m]
+                rho = radius[b, m]
+                c, s = math.cos(angle), math.sin(angle)
+                pos[kk, m, 0] = center[b, m, 0] + rho * c
+                pos[kk, m, 1] = center[b, m, 1] + rho * s
+                rw = rho * omega[b, m]
+                vel[kk, m, 0] = rw * -s
+                vel[kk, m, 1] = rw * c
             else:
-                vel[m, 0], vel[m, 1] = 0.0, 0.0
-        elif k == CIRCULAR:
-            angle = omega[b, m] * t + phase[b, m]
-            rho = radius[b, m]
-            c, s = math.cos(angle), math.sin(angle)
-            pos[m, 0] = center[b, m, 0] + rho * c
-            pos[m, 1] = center[b, m, 1] + rho * s
-            rw = rho * omega[b, m]
-            vel[m, 0] = rw * -s
-            vel[m, 1] = rw * c
-        else:
-            if nseg == 0:
-                pos[m, 0], pos[m, 1] = vertices[m, 0, 0], vertices[m, 0, 1]
-                vel[m, 0], vel[m, 1] = 0.0, 0.0
-                continue
-            total = cum[m, nseg]
-            s = speed[b, m] * max(t - t0[b, m], 0.0)
-            moving = (t >= t0[b, m]) and (speed[b, m] > 0)
-            if loop[m]:
-                s = (s % total) if total > 0 else 0.0
-            else:
-                s = min(s, total)
-            moving = moving and (loop[m] or s < total)
-            idx = 0
-            for w in range(nseg):
-                if s >= cum[m, w + 1]:
-                    idx += 1
-            idx = min(idx, nseg - 1)
-            length = seg_len[m, idx]
-            dx = seg[m, idx, 0] / length if length > 0 else 0.0
-            dy = seg[m, idx, 1] / length if length > 0 else 0.0
-            along = s - cum[m, idx]
-            pos[m, 0] = vertices[m, idx, 0] + along * dx
-            pos[m, 1] = vertices[m, idx, 1] + along * dy
-            if moving:
-                vel[m, 0], vel[m, 1] = speed[b, m] * dx, speed[b, m] * dy
-            else:
-                vel[m, 0], vel[m, 1] = 0.0, 0.0
+                if nseg == 0:
+                    pos[kk, m, 0], pos[kk, m, 1] = vertices[m, 0, 0], vertices[m, 0, 1]
+                    vel[kk, m, 0], vel[kk, m, 1] = 0.0, 0.0
+                    continue
+                total = cum[m, nseg]
+                s = speed[b, m] * max(t - t0[b, m], 0.0)
+                moving = (t >= t0[b, m]) and (speed[b, m] > 0)
+                if loop[m]:
+                    s = (s % total) if total > 0 else 0.0
+                else:
+                    s = min(s, total)
+                moving = moving and (loop[m] or s < total)
+                idx = 0
+                for w in range(nseg):
+                    if s >= cum[m, w + 1]:
+                        idx += 1
+                idx = min(idx, nseg - 1)
+                length = seg_len[m, idx]
+                dx = seg[m, idx, 0] / length if length > 0 else 0.0
+                dy = seg[m, idx, 1] / length if length > 0 else 0.0
+                along = s - cum[m, idx]
+                pos[kk, m, 0] = vertices[m, idx, 0] + along * dx
+                pos[kk, m, 1] = vertices[m, idx, 1] + along * dy
+                if moving:
+                    vel[kk, m, 0], vel[kk, m, 1] = speed[b, m] * dx, speed[b, m] * dy
+                else:
+                    vel[kk, m, 0], vel[kk, m, 1] = 0.0, 0.0
 
+
+#: Steps of obstacle tracks evaluated at a time (one call per block, not per step).
+TRACK_BLOCK = 256
 
 _LOW, _HIGH = 1.0 - 1e-14, 1.0 + 1e-14
 
@@ -304,8 +310,8 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     theta = np.empty(N)
     xi = np.empty((N, 2))
     err2 = np.empty(N)
-    obs_pos = np.empty((M, 2))
-    obs_vel = np.empty((M, 2))
+    obs_pos = np.empty((TRACK_BLOCK, M, 2))        # the obstacles at the steps of this block
+    obs_vel = np.empty((TRACK_BLOCK, M, 2))
     pd2 = np.empty(max(n_pairs, 1))              # squared distances of the agent pairs i < j, in that order
     od2 = np.empty((N, M))                       # squared distances of agents and obstacles
     arc_pair = np.empty(E, np.int64)             # the pair of arc e
@@ -403,8 +409,10 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                 for i in range(N):
                     traj[b, k, i, 0], traj[b, k, i, 1] = p[i, 0], p[i, 1]
             # --- obstacles
-            _tracks(b, t, kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg,
-                    seg_len, cum, obs_pos, obs_vel)
+            kk = k % TRACK_BLOCK
+            if kk == 0:
+                _tracks(b, k, min(k + TRACK_BLOCK, steps + 1), dt, kind, origin, tvel, center, radius, omega, phase,
+                        t0, speed, vertices, loop, seg, seg_len, cum, obs_pos, obs_vel)
             # --- the squared distances of this frame: agent pairs, agents and obstacles
             q = 0
             for i in range(N):
@@ -414,8 +422,8 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     pd2[q] = dx * dx + dy * dy
                     q += 1
                 for m in range(M):
-                    dx = obs_pos[m, 0] - p[i, 0]
-                    dy = obs_pos[m, 1] - p[i, 1]
+                    dx = obs_pos[kk, m, 0] - p[i, 0]
+                    dy = obs_pos[kk, m, 1] - p[i, 1]
                     od2[i, m] = dx * dx + dy * dy
             # --- links, eq. (11) (an arc's squared length is its pair's: the negation is exact)
             changed = False
@@ -423,7 +431,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                 for e in range(E):
                     now = _sqrt_le(pd2[arc_pair[e]], Rc, Rc2)
                     prev_up[e] = up[e]
-                    changed = changed or now != up[e]
+                    changed |= now != up[e]
                     up[e] = now
             else:
                 for e in range(E):
@@ -435,7 +443,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     else:
                         now = restorable and st > dwell
                     prev_up[e] = up[e]
-                    changed = changed or now != up[e]
+                    changed |= now != up[e]
                     up[e] = now
                     streak[e] = 0 if now else st
             # --- sensing, eq. (3): samples (the perception itself is read where the law uses it)
@@ -448,10 +456,10 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                             if _sqrt_le(od2[i, m], R, R2):
                                 elapsed = t - s_time[i, m]
                                 if s_count[i, m] >= 1 and elapsed > 0:
-                                    s_vel[i, m, 0] = (obs_pos[m, 0] - s_pos[i, m, 0]) / elapsed
-                                    s_vel[i, m, 1] = (obs_pos[m, 1] - s_pos[i, m, 1]) / elapsed
+                                    s_vel[i, m, 0] = (obs_pos[kk, m, 0] - s_pos[i, m, 0]) / elapsed
+                                    s_vel[i, m, 1] = (obs_pos[kk, m, 1] - s_pos[i, m, 1]) / elapsed
                                 s_count[i, m] = min(s_count[i, m] + 1, 2)
-                                s_pos[i, m, 0], s_pos[i, m, 1] = obs_pos[m, 0], obs_pos[m, 1]
+                                s_pos[i, m, 0], s_pos[i, m, 1] = obs_pos[kk, m, 0], obs_pos[kk, m, 1]
                                 s_time[i, m] = t
                             else:
                                 s_count[i, m] = 0
@@ -459,7 +467,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     for i in range(N):
                         for m in range(M):
                             in_range[i, m] = _sqrt_le(od2[i, m], R, R2)
-                            meas[i, m, 0], meas[i, m, 1] = obs_pos[m, 0], obs_pos[m, 1]
+                            meas[i, m, 0], meas[i, m, 1] = obs_pos[kk, m, 0], obs_pos[kk, m, 1]
                             missed[i, m] = False
                     if noise > 0:
                         for i in range(N):
@@ -548,6 +556,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
             olx, oly = offsets[leader, 0], offsets[leader, 1]
             any_hit = False
             emax = 0.0
+            sq_sum = 0.0                     # sum of the squared errors, NumPy's order for N < 8
             for i in range(N):
                 # consensus: each receiver's terms summed as np.add.reduceat sums a segment:
                 # the first term plus the pairwise sum of the others (the NumPy engine's
@@ -597,8 +606,8 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     for m in range(M):
                         if oracle:
                             known = _sqrt_le(od2[i, m], R, R2)
-                            cx, cy = obs_pos[m, 0], obs_pos[m, 1]
-                            vx, vy = obs_vel[m, 0], obs_vel[m, 1]
+                            cx, cy = obs_pos[kk, m, 0], obs_pos[kk, m, 1]
+                            vx, vy = obs_vel[kk, m, 0], obs_vel[kk, m, 1]
                         else:
                             known = s_count[i, m] >= 2
                             ago = t - s_time[i, m]
@@ -640,6 +649,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                 ry = (piy - ly) - (offsets[i, 1] - oly)
                 ei = math.sqrt(rx * rx + ry * ry)
                 err2[i] = ei * ei
+                sq_sum += err2[i]
                 emax = ei if i == 0 else max(emax, ei)
                 pk, sn, px, py, dead = deadlock_step(k, pix, piy, reference[k, i, 0], reference[k, i, 1],
                                                      dl_distance, dl_distance2, dl_progress, window, dl_peak[i],
@@ -698,13 +708,15 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     p[i, 1] = piy + dt * ay
             if any_hit and k < steps:
                 collision_steps += 1
+            near2 = np.inf
             for q in range(n_pairs):
                 d2 = pd2[q]
-                min_d2_sep = min(min_d2_sep, d2)
+                near2 = min(near2, d2)
                 hit = _sqrt_lt(d2, agent_r, agent_r2)
                 if hit and (k == 0 or not in_agent_hit[q]):
                     agent_collisions += 1
                 in_agent_hit[q] = hit
+            min_d2_sep = min(min_d2_sep, near2)
             # link state: recounted at the first frame and wherever an arc changed
             before = settled
             if k == 0 or changed:
@@ -729,7 +741,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
             # formation error
             peak = max(peak, emax)
             sum_max += emax
-            sum_rms += math.sqrt(numpy_sum(err2) / N)
+            sum_rms += math.sqrt((sq_sum if N < 8 else numpy_sum(err2)) / N)
             if before:
                 peak_after = max(peak_after, emax)
             # link events
