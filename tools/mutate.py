@@ -44,6 +44,7 @@ import ast
 import json
 import os
 import random
+import re
 import shutil
 import subprocess
 import sys
@@ -82,6 +83,11 @@ TESTS: dict[str, list[str]] = {
     "sim/step.py": ["tests/test_simulate.py", "tests/test_faults.py", "tests/metrics/test_equivalence.py",
                     "tests/test_security.py", "tests/test_dynamics_runs.py::test_orca_in_the_loop_uses_the_state_velocity",
                     "tests/test_walls.py", "tests/sim/test_compiled.py"],
+    # the numba kernels: each mutant is a fresh compile (seconds to a minute), so sample them (--max)
+    "sim/_kernel.py": ["tests/test_deadlock.py", "tests/sim/test_compiled.py", "tests/test_swarm_engine.py"],
+    "sim/_swarm_kernel.py": ["tests/test_swarm_engine.py"],
+    "avoidance/_orca_kernel.py": ["tests/test_orca_kernel.py"],
+    "topology/_flow_kernel.py": ["tests/topology/test_flow_kernel.py"],
 }
 
 CMP_SWAP = {ast.Lt: ast.LtE, ast.LtE: ast.Lt, ast.Gt: ast.GtE, ast.GtE: ast.Gt, ast.Eq: ast.NotEq,
@@ -211,6 +217,43 @@ def mutated_source(text: str, index: int) -> str:
     return ast.unparse(tree)
 
 
+def numba_dependents(src: Path, module: str) -> list[Path]:
+    """The modules under ``src/reformation`` that compile with numba and import ``module``
+    (relative to ``src/reformation``), directly or through one another. numba's disk cache
+    checks a function against its own source file only (a hash of its text): a mutant of a
+    compiled helper would not reach the cached machine code of the kernels that inline it
+    unless their files change too (:func:`restamp`)."""
+    root = src / "reformation"
+    texts = {path: path.read_text() for path in sorted(root.rglob("*.py"))}
+
+    def importers(rel: str) -> set[Path]:
+        dotted = "reformation." + rel[:-3].replace("/", ".")
+        package, _, name = dotted.rpartition(".")
+        pattern = re.compile(rf"^\s*(from {re.escape(dotted)} import|import {re.escape(dotted)}\b|"
+                             rf"from {re.escape(package)} import [^\n]*\b{re.escape(name)}\b)", re.M)
+        return {path for path, text in texts.items() if "njit" in text and pattern.search(text)}
+
+    found: set[Path] = set()
+    todo = [module]
+    while todo:
+        for path in importers(todo.pop()) - found - {root / module}:
+            found.add(path)
+            todo.append(path.relative_to(root).as_posix())
+    return sorted(found)
+
+
+_STAMP = re.compile(r"\n# mutate\.py restamp \d+\n\Z")
+
+
+def restamp(paths: list[Path]) -> None:
+    """A new last line in each of ``paths`` (a comment with a number never used before, in this
+    run or another sharing the cache folder), so that numba recompiles what they define."""
+    token = time.time_ns()
+    for path in paths:
+        text = _STAMP.sub("\n", path.read_text())
+        path.write_text(text.rstrip("\n") + f"\n# mutate.py restamp {token}\n")
+
+
 def _pytest(copy_src: Path, tests: list[str], timeout: float, cwd: Path = ROOT) -> tuple[str, float, str]:
     env = {**os.environ, "PYTHONPATH": str(copy_src), "HYPOTHESIS_PROFILE": "mutation",
            "PYTHONDONTWRITEBYTECODE": "1"}
@@ -289,22 +332,27 @@ def main(argv=None) -> int:
                 shutil.copy2(ROOT / name, Path(tmp) / name)
         for module, text, muts, tests in plan:
             target = copy_src / "reformation" / module
+            dependents = numba_dependents(copy_src, module)     # restamped after every write of target
             # the unmutated module, as ast.unparse writes it, must pass: the baseline and its time
             target.write_text(ast.unparse(ast.parse(text)))
+            restamp(dependents)
             outcome, base, detail = _pytest(copy_src, tests, timeout=1800, cwd=Path(tmp))
             if outcome != "survived":
                 print(f"{module}: the unmutated copy fails its tests ({detail}); skipped", flush=True)
                 target.write_text(text)
+                restamp(dependents)
                 continue
             print(f"{module}: baseline {base:.1f} s with {' '.join(tests)}", flush=True)
             for m in muts:
                 target.write_text(mutated_source(text, m.id))
+                restamp(dependents)
                 m.outcome, m.seconds, m.detail = _pytest(copy_src, tests, timeout=max(30.0, args.timeout_factor * base),
                                                           cwd=Path(tmp))
                 results.append(m)
                 mark = "." if m.outcome == "killed" else "S"
                 print(f"  {mark} #{m.id} line {m.line} {m.what} ({m.seconds:.1f} s)", flush=True)
             target.write_text(text)
+            restamp(dependents)
     by_module: dict[str, dict] = {}
     for m in results:
         s = by_module.setdefault(m.module, {"run": 0, "killed": 0, "survived": []})
