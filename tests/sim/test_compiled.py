@@ -226,6 +226,9 @@ def test_numpy_sum_is_numpys_own_order(values):
     assert K.numpy_sum(a) == np.add.reduce(a)
     b = np.asarray(values[:64])[None]                 # the metric's case: the mean over agents, axis 1
     assert K.numpy_sum(b[0]) == b.sum(axis=1)[0]
+    # a run inside a longer array (eq. (2)'s terms of one receiver): nothing before or after it counts
+    padded = np.concatenate([[1e300, -3e299], a, [7e299]])
+    assert K._pairwise_sum(padded, 2, a.size) == np.add.reduce(a)
 
 
 @settings(max_examples=300, deadline=None)
