@@ -49,7 +49,7 @@ def _sgn0(x):
     return 1.0 if x >= 0 else -1.0
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy')
 def sign_push(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor):
     """Eqs. (4)-(8) of one agent-obstacle pair (:func:`reformation.avoidance.sign_laws.sign_push`):
     ``P`` the obstacle relative to the agent, ``V`` the relative velocity; the push ``(x, y)``."""
@@ -70,7 +70,7 @@ def sign_push(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_facto
     return gain * (s * H) / max(abs(Px), q), gain * (-s * J) / max(abs(Py), q)
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy')
 def _pairwise_sum(a, lo, n):
     """NumPy's pairwise summation of ``a[lo:lo + n]`` (``pairwise_sum`` in its loops), for
     ``n <= 128``."""
@@ -103,7 +103,7 @@ def _pairwise_sum(a, lo, n):
     raise ValueError("pairwise sums of more than 128 terms are not compiled")
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy')
 def numpy_sum(a):
     """``a.sum()`` of a 1-D float array (at most 128 terms) as NumPy's add.reduce computes it:
     its pairwise summation from ``0.0``."""
@@ -209,7 +209,7 @@ def _sqrt_gt(d2, r, r2):
     return math.sqrt(d2) > r
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy')
 def deadlock_step(k, x, y, rx, ry, distance, distance2, progress, window, peak, since, px, py):
     """One frame ``k`` of the rule of :mod:`reformation.metrics.deadlock` for one agent at
     ``(x, y)``, its reference at ``(rx, ry)``: from its stall (``peak``, NaN for none; ``since``;
@@ -229,7 +229,7 @@ def deadlock_step(k, x, y, rx, ry, distance, distance2, progress, window, peak, 
     return peak, since, px, py, k - since >= window
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy')
 def _wrap_angle(a):
     """``reformation.dynamics.base.wrap_angle`` of one angle."""
     if a > -math.pi and a <= math.pi:
@@ -240,7 +240,7 @@ def _wrap_angle(a):
     return out
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy')
 def _sinc_half(phi):
     """``np.sinc((0.5 phi) / pi)`` as NumPy computes it."""
     y = math.pi * ((0.5 * phi) / math.pi)
