@@ -100,6 +100,8 @@ features = st.fixed_dictionaries({
     "failure": st.sampled_from([None, "stop_moving", "stop_transmitting"]),
     "obstacle": st.sampled_from(["scenario", "waypoints", "static"]),
     "comm_range": st.sampled_from([None, 2.9]),
+    "apf": st.sampled_from(["default", "capped"]),      # capped: the push saturates, k_v > 0
+    "offset_shift": st.booleans(),                      # every slot moved: the leader's is not (0, 0)
 })
 
 
@@ -121,6 +123,10 @@ def build(f, duration=45.0):
     elif f["obstacle"] == "static":
         o["obstacles"] = [{"motion": "static", "position": [2.0, 2.0], "collision_radius": 0.3},
                           {"motion": "linear", "position": [4.0, 5.0], "velocity": [-0.1, -0.12], "start_time": 3.0}]
+    if f["apf"] == "capped" and f["avoidance.law"] == "apf":
+        o.update({"avoidance.gain": 0.2, "avoidance.max_speed": 0.25, "avoidance.velocity_gain": 0.5})
+    if f["offset_shift"]:
+        o["agents.offsets"] = (np.asarray(rf.load_scenario(f["base"]).agents.offsets) + [0.7, -0.3]).tolist()
     if f["comm_range"]:
         o["topology.comm_range"] = f["comm_range"]
         o["topology.hysteresis"] = min(f["topology.hysteresis"], 0.2)
