@@ -98,7 +98,7 @@ features = st.fixed_dictionaries({
     "agents.dynamics": st.sampled_from(["single_integrator", "unicycle"]),
     "formation.feedforward": st.booleans(),
     "failure": st.sampled_from([None, "stop_moving", "stop_transmitting"]),
-    "obstacle": st.sampled_from(["scenario", "waypoints", "static"]),
+    "obstacle": st.sampled_from(["scenario", "waypoints", "waypoints-once", "static"]),
     "comm_range": st.sampled_from([None, 2.9]),
     "apf": st.sampled_from(["default", "capped"]),      # capped: the push saturates, k_v > 0
     "offset_shift": st.booleans(),                      # every slot moved: the leader's is not (0, 0)
@@ -117,9 +117,9 @@ def build(f, duration=45.0):
         o.update({"agents.max_speed": 0.6, "agents.max_turn_rate": 3.0, "agents.projection_distance": 0.1})
     if f["failure"]:
         o["failures"] = [{"agent": 2, "mode": f["failure"], "time": 20.0}]
-    if f["obstacle"] == "waypoints":
+    if f["obstacle"].startswith("waypoints"):          # once: 7.7 m at 0.3 m/s, at rest from t = 25.6 s on
         o["obstacles"] = [{"motion": "waypoints", "position": [3.0, 5.0], "waypoints": [[0.0, 1.0], [2.5, 2.0]],
-                           "speed": 0.3, "loop": True, "collision_radius": 0.2}]
+                           "speed": 0.3, "loop": f["obstacle"] == "waypoints", "collision_radius": 0.2}]
     elif f["obstacle"] == "static":
         o["obstacles"] = [{"motion": "static", "position": [2.0, 2.0], "collision_radius": 0.3},
                           {"motion": "linear", "position": [4.0, 5.0], "velocity": [-0.1, -0.12], "start_time": 3.0}]
