@@ -147,6 +147,26 @@ def test_compiled_equals_numpy_on_random_scenarios(f, seed):
     assert_tables_agree(got, ref)
 
 
+def test_a_dense_formation_sums_long_runs_in_numpys_order():
+    """12 agents on a ring, every arc of the complete graph: each receiver sums 11 terms of
+    eq. (2), past the 8 from which NumPy's pairwise order splits the sum (the kernel's long
+    path), and the RMS error sums 12 squared errors the same way."""
+    n = 12
+    angle = np.arange(n) * 2 * np.pi / n
+    offsets = np.c_[1.2 * np.cos(angle), 1.2 * np.sin(angle)]
+    offsets -= offsets[-1]                                   # the leader, agent 12, at its own slot
+    leader_start = np.asarray(rf.load_scenario("paper-linear").agents.positions)[-1]
+    scenario = with_overrides(rf.load_scenario("paper-linear"), {
+        "agents.positions": (offsets + leader_start).tolist(), "agents.offsets": offsets.tolist(),
+        "agents.headings": [0.0] * n, "formation.adjacency": (np.ones((n, n)) - np.eye(n)).tolist(),
+        "agents.leader": n, "topology.comm_range": 3.0, "simulation.duration": 40.0, "leader.start_time": 5.0})
+    positions, _ = starts(scenario, 2, 5, 0.3)
+    ref, ref_traj = numpy_run(scenario, positions, fresh(5, 2))
+    got, traj = compiled_run(scenario, positions, fresh(5, 2))
+    assert np.abs(traj - ref_traj).max() <= POSITION_TOL
+    assert_tables_agree(got, ref)
+
+
 def test_every_episode_draws_from_its_own_stream():
     """Episode b of a batch equals episode b run alone, in both engines, with every kind of draw."""
     s = with_overrides(rf.load_scenario("paper-linear"), {
