@@ -147,6 +147,21 @@ def test_compiled_equals_numpy_on_random_scenarios(f, seed):
     assert_tables_agree(got, ref)
 
 
+def test_an_obstacle_at_the_end_of_its_path_is_at_rest():
+    """A waypoint obstacle that runs its path once (5.1 m at 0.5 m/s) and stops at (0.5, 0.5),
+    on the leader's way: with oracle sensing the laws see its velocity, zero once it is there."""
+    scenario = with_overrides(rf.load_scenario("paper-linear"), {
+        "obstacles": [{"motion": "waypoints", "position": [3.0, 5.0], "waypoints": [[0.5, 0.5]], "speed": 0.5,
+                       "loop": False, "collision_radius": 0.2}],
+        "sensing.mode": "oracle", "simulation.duration": 50.0, "leader.start_time": 5.0})
+    positions, _ = starts(scenario, 2, 3, 0.1)
+    ref, ref_traj = numpy_run(scenario, positions, fresh(3, 2))
+    got, traj = compiled_run(scenario, positions, fresh(3, 2))
+    assert np.abs(traj - ref_traj).max() <= POSITION_TOL
+    assert_tables_agree(got, ref)
+    assert ref.arrays["avoidance_active_steps"].sum() > 0          # the formation does meet it
+
+
 def test_a_dense_formation_sums_long_runs_in_numpys_order():
     """12 agents on a ring, every arc of the complete graph: each receiver sums 11 terms of
     eq. (2), past the 8 from which NumPy's pairwise order splits the sum (the kernel's long
