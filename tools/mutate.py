@@ -230,7 +230,7 @@ def numba_dependents(src: Path, module: str) -> list[Path]:
         dotted = "reformation." + rel[:-3].replace("/", ".")
         package, _, name = dotted.rpartition(".")
         pattern = re.compile(rf"^\s*(from {re.escape(dotted)} import|import {re.escape(dotted)}\b|"
-                             rf"from {re.escape(package)} import [^\n]*\b{re.escape(name)}\b)", re.M)
+                             rf"from {re.escape(package)} import [^\n]*\b{re.escape(name)}\b)", re.MULTILINE)
         return {path for path, text in texts.items() if "njit" in text and pattern.search(text)}
 
     found: set[Path] = set()

@@ -15,8 +15,9 @@ sensing with noise and missed samples; eq. (11) with hysteresis and dwell under 
 whitelist; packet loss (Bernoulli, Gilbert-Elliott), delay, drop and hold; agents that stop
 moving or transmitting; single-integrator and unicycle dynamics; obstacles on static,
 linear, circular and waypoint tracks (patrol and loop motions are looping waypoint tracks);
-every default metric (the wall metrics are ``None`` and 0: no walls). Walls, the ``profile``, ``random_walk`` and bouncing tracks and
-``agents.non_reactive`` run on the NumPy engine. It needs the run to be
+every default metric (the wall metrics are ``None`` and 0: no walls). Walls, the
+``profile``, ``random_walk`` and bouncing tracks and ``agents.non_reactive`` run on the NumPy
+engine. It needs the run to be
 recorded as metrics only (no trajectory) with the default metric set and no observers;
 dense neighbour search (the swarm paths are NumPy's); and, when the run draws random
 numbers, one generator per episode (:func:`reformation.studies.episodes.simulate_episodes`)
@@ -154,9 +155,8 @@ def pack(model: Model) -> tuple[np.ndarray, np.ndarray]:
         fp[K.F_L] = dyn.projection_distance
         fp[K.F_VMAX] = np.inf if dyn.max_speed is None else dyn.max_speed
         fp[K.F_WMAX] = np.inf if dyn.max_turn_rate is None else dyn.max_turn_rate
-    from reformation.sim.rollout import metric_context
-
     from reformation.metrics.deadlock import deadlock_window
+    from reformation.sim.rollout import metric_context
 
     ctx = metric_context(model, 1)
     fp[K.F_AGENT_RADIUS], fp[K.F_METRIC_PROT] = ctx.agent_radius, ctx.protection_radius
