@@ -324,7 +324,7 @@ def main(argv=None) -> int:
         copy_src = Path(tmp) / "src"
         shutil.copytree(src, copy_src, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
         # the tests as they are now, beside the copy: edits to tests/ during the run do not reach it
-        for name in ("tests", "docs", "examples"):
+        for name in ("tests", "docs", "examples", "benchmarks"):     # some tests import benchmark scripts
             if (ROOT / name).is_dir():
                 shutil.copytree(ROOT / name, Path(tmp) / name, ignore=shutil.ignore_patterns("__pycache__"))
         for name in ("pyproject.toml", "README.md", "CHANGELOG.md"):
