@@ -277,6 +277,16 @@ def agent_pairs(p, radius):
     return pi, pj
 
 
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _top_two(d, first, second):
+    """``(first, second)``, the largest and second largest so far, after ``d``."""
+    if d > first:
+        return d, first
+    if d > second:
+        return first, d
+    return first, second
+
+
 @njit(cache=True, nogil=True, error_model='numpy')
 def displacements(a, ref1, ref2):
     """The largest ``|a_i - ref1_i|``, and the largest and second largest ``|a_i - ref2_i|``."""
@@ -287,12 +297,7 @@ def displacements(a, ref1, ref2):
         top = max(top, dx * dx + dy * dy)
         dx = a[i, 0] - ref2[i, 0]
         dy = a[i, 1] - ref2[i, 1]
-        d = dx * dx + dy * dy
-        if d > first:
-            second = first
-            first = d
-        elif d > second:
-            second = d
+        first, second = _top_two(dx * dx + dy * dy, first, second)
     return math.sqrt(top), math.sqrt(first), math.sqrt(second)
 
 
@@ -303,12 +308,7 @@ def displacement(a, ref):
     for i in range(a.shape[0]):
         dx = a[i, 0] - ref[i, 0]
         dy = a[i, 1] - ref[i, 1]
-        d = dx * dx + dy * dy
-        if d > first:
-            second = first
-            first = d
-        elif d > second:
-            second = d
+        first, second = _top_two(dx * dx + dy * dy, first, second)
     return math.sqrt(first), math.sqrt(second)
 
 
