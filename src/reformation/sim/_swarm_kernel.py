@@ -278,6 +278,15 @@ def agent_pairs(p, radius):
 
 
 @njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _seen(key, contacts, old, n_old):
+    """A contact ``key`` of this frame (keys come in increasing order) against last frame's
+    sorted ``contacts[:n_old]``, scanned from ``old``: ``(old, 1)`` at its onset, else ``(old, 0)``."""
+    while old < n_old and contacts[old] < key:
+        old += 1
+    return old, 0 if old < n_old and contacts[old] == key else 1
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
 def _top_two(d, first, second):
     """``(first, second)``, the largest and second largest so far, after ``d``."""
     if d > first:
@@ -544,12 +553,9 @@ def obstacle_metrics(k, steps, p, o, obstacle_radius, ostart, members, prot, min
             dx = o[j, 0] - p[i, 0]
             dy = o[j, 1] - p[i, 1]
             if _lt(dx * dx + dy * dy, obstacle_radius[j]):
-                key = i * M + j
-                while old < n_old and contacts[old] < key:
-                    old += 1
-                if not (old < n_old and contacts[old] == key):
-                    onsets += 1
-                new_contacts[n] = key
+                old, onset = _seen(i * M + j, contacts, old, n_old)
+                onsets += onset
+                new_contacts[n] = i * M + j
                 n += 1
     ci[C_COLLISIONS] += onsets
     if k < steps and n > 0:
@@ -584,12 +590,9 @@ def agent_metrics(p, pi, pj, radius, agent_radius, contacts, new_contacts, cf, c
             dx = p[j, 0] - p[i, 0]
             dy = p[j, 1] - p[i, 1]
             if _lt(dx * dx + dy * dy, agent_radius):
-                key = i * N + j
-                while old < n_old and contacts[old] < key:
-                    old += 1
-                if not (old < n_old and contacts[old] == key):
-                    onsets += 1
-                new_contacts[n] = key
+                old, onset = _seen(i * N + j, contacts, old, n_old)
+                onsets += onset
+                new_contacts[n] = i * N + j
                 n += 1
     ci[C_AGENT_COLLISIONS] += onsets
     ci[C_N_AGENT_CONTACTS] = n
