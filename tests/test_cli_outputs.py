@@ -188,7 +188,7 @@ def _interrupt(args, cwd, sig, *, wait_for):
 @pytest.mark.parametrize("command", ["run", "compare", "swarm"])
 def test_an_interrupted_command_leaves_nothing(command, sig, tmp_path):
     code, _, err = _interrupt([*COMMANDS[command], "--out", "X"], tmp_path, sig, wait_for=tmp_path)
-    assert code == 130
+    assert code == 130, err                       # what the process said, if it ended otherwise
     assert err == "reformation: interrupted\n"
     assert entries(tmp_path) == []                # neither X nor a staging folder
 
