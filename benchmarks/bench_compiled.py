@@ -22,7 +22,7 @@ from common import bench_main, machine, table  # noqa: E402
 from reformation.config.scenario import load_scenario  # noqa: E402
 from reformation.sim.model import build_model, initial_state  # noqa: E402
 from reformation.sim.compiled import simulate_compiled  # noqa: E402
-from reformation.studies.episodes import Randomization, simulate_episodes  # noqa: E402
+from reformation.studies.episodes import Randomization, episode_starts, simulate_episodes  # noqa: E402
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
 BEGIN, END = "<!-- bench_compiled:begin -->", "<!-- bench_compiled:end -->"
@@ -66,7 +66,9 @@ import time; t0 = time.perf_counter()
 from reformation.config.scenario import load_scenario
 from reformation.studies.episodes import simulate_episodes
 r = simulate_episodes(load_scenario("paper-linear", {"simulation.backend": "compiled"}), 1)
-print(time.perf_counter() - t0)
+t1 = time.perf_counter()
+r = simulate_episodes(load_scenario("paper-linear", {"simulation.backend": "compiled"}), 64)
+print(t1 - t0, time.perf_counter() - t1)
 """
 
 
@@ -80,28 +82,35 @@ def _timed(fn) -> float:
     return time.perf_counter() - t0
 
 
-def cold_start() -> tuple[float, float]:
-    """Seconds of a fresh process's first compiled episode: with an empty cache, then with it written."""
+def cold_start() -> tuple[tuple[float, float], tuple[float, float]]:
+    """Seconds of a fresh process's first compiled episode (the scalar kernel), then of its
+    first 64 (the lane kernel's first group): with an empty cache, then with it written."""
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        times = [float(subprocess.run([sys.executable, "-c", COLD], env=env, capture_output=True, text=True,
-                                      check=True).stdout.split()[-1]) for _ in range(2)]
-    return times[0], times[1]
+        runs = [tuple(float(x) for x in subprocess.run([sys.executable, "-c", COLD], env=env, capture_output=True,
+                                                       text=True, check=True).stdout.split()[-2:])
+                for _ in range(2)]
+    return runs[0], runs[1]
 
 
 def run(batch: int = 10_000) -> str:
     compiled = load_scenario("paper-linear", {"simulation.backend": "compiled"})
     numpy = load_scenario("paper-linear", {"simulation.backend": "numpy"})
     steps, n = compiled.simulation.steps, compiled.agents.count
-    compile_s, cached_s = cold_start()
+    (compile_s, compile_lanes), (cached_s, cached_lanes) = cold_start()
     simulate_episodes(compiled, 2, randomization=RAND)                    # load the kernel in this process
     rows = []
     agent_steps = batch * (steps + 1) * n
     t_numpy = _timed(lambda: simulate_episodes(numpy, batch, randomization=RAND))
     rows.append(["NumPy engine", 1, batch, f"{t_numpy:.2f}", f"{agent_steps / t_numpy:.3g}", "1.0x"])
     cpus = _cpus()
-    model = build_model(compiled, batch)
-    state = initial_state(model)
+    _, positions, specs = episode_starts(compiled, range(batch), compiled.simulation.seed, RAND)
+    model = build_model(compiled, batch, obstacle_specs=specs)        # the same episodes as simulate_episodes'
+    state = initial_state(model, positions)
+    for threads in sorted({1, cpus}):
+        scalar = _timed(lambda: simulate_compiled(model, state, None, threads=threads, lanes=False))
+        rows.append([f"compiled scalar kernel alone (lanes=False), {threads} thread{'s' if threads > 1 else ''}",
+                     threads, batch, f"{scalar:.2f}", f"{agent_steps / scalar:.3g}", f"{t_numpy / scalar:.1f}x"])
     for threads in sorted({1, cpus}):
         whole = _timed(lambda: simulate_episodes(compiled, batch, randomization=RAND, threads=threads))
         kernel = _timed(lambda: simulate_compiled(model, state, None, threads=threads))
@@ -115,10 +124,14 @@ def run(batch: int = 10_000) -> str:
             f"--write`: paper-linear, {steps} steps of {n} agents, per-episode randomisation, online metrics only.\n\n"
             f"{text}\n\n"
             f"100 episodes, compiled, once loaded: {hundred:.3f} s (best of 5). Cold start of a fresh process "
-            f"(import, one episode): {compile_s:.1f} s with an empty numba cache (the compile), {cached_s:.1f} s "
-            f"with the cache written. \"Kernel alone\" is `simulate_compiled` on a built model: the rest of "
-            f"`simulate_episodes` is building the model, the per-episode generators and one result dict per "
-            f"episode.\n")
+            f"(import, one episode: the scalar kernel): {compile_s:.1f} s with an empty numba cache (the compile), "
+            f"{cached_s:.1f} s with the cache written; then 64 episodes in the same process (the lane kernel's "
+            f"first group): {compile_lanes:.1f} s with the cache empty, {cached_lanes:.1f} s with it written. "
+            f"\"Kernel alone\" is `simulate_compiled` on a model built from the same randomised episodes: the "
+            f"rest of `simulate_episodes` is drawing them (one generator per episode), building the model and "
+            f"the result table. The compiled rows "
+            f"run whole groups of 64 episodes in the lane kernel and the rest (here 16) in the scalar kernel; "
+            f"\"lanes=False\" runs every episode in the scalar kernel.\n")
 
 
 if __name__ == "__main__":

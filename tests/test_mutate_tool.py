@@ -32,10 +32,10 @@ def _tree(tmp_path, files):
 
 
 def test_the_kernels_that_inline_the_compiled_engines_helpers():
-    # read from the sources: both files say `from reformation.sim._kernel import ...` and use njit
+    # read from the sources: these files say `from reformation.sim._kernel import ...` and use njit
     got = _tool().numba_dependents(ROOT / "src", "sim/_kernel.py")
     assert [p.relative_to(ROOT / "src" / "reformation").as_posix() for p in got] == [
-        "sim/_deadlock_kernel.py", "sim/_swarm_kernel.py"]
+        "sim/_deadlock_kernel.py", "sim/_lanes.py", "sim/_swarm_kernel.py"]
 
 
 def test_dependents_are_transitive_and_compiled_only(tmp_path):

@@ -230,6 +230,24 @@ def deadlock_step(k, x, y, rx, ry, distance, distance2, progress, window, peak, 
 
 
 @njit(cache=True, nogil=True, error_model='numpy')
+def arc_index(arcs, N):
+    """For arcs ``(receiver, sender)`` sorted by receiver: the agent pair of each arc (its
+    index among the pairs ``i < j`` in order, where the squared distances are kept) and the
+    first arc of each receiver (the arcs of ``i`` are ``first_arc[i] .. first_arc[i + 1] - 1``)."""
+    E = arcs.shape[0]
+    arc_pair = np.empty(E, np.int64)
+    for e in range(E):
+        i, j = min(arcs[e, 0], arcs[e, 1]), max(arcs[e, 0], arcs[e, 1])
+        arc_pair[e] = i * N - i * (i + 1) // 2 + (j - i - 1)
+    first_arc = np.zeros(N + 1, np.int64)
+    for e in range(E):
+        first_arc[arcs[e, 0] + 1] += 1
+    for i in range(N):
+        first_arc[i + 1] += first_arc[i]
+    return arc_pair, first_arc
+
+
+@njit(cache=True, nogil=True, error_model='numpy')
 def _wrap_angle(a):
     """``reformation.dynamics.base.wrap_angle`` of one angle."""
     if a > -math.pi and a <= math.pi:
@@ -314,10 +332,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     obs_vel = np.empty((TRACK_BLOCK, M, 2))
     pd2 = np.empty(max(n_pairs, 1))              # squared distances of the agent pairs i < j, in that order
     od2 = np.empty((N, M))                       # squared distances of agents and obstacles
-    arc_pair = np.empty(E, np.int64)             # the pair of arc e
-    for e in range(E):
-        i, j = min(arcs[e, 0], arcs[e, 1]), max(arcs[e, 0], arcs[e, 1])
-        arc_pair[e] = i * N - i * (i + 1) // 2 + (j - i - 1)
+    arc_pair, first_arc = arc_index(arcs, N)
     up = np.empty(E, np.bool_)
     streak = np.empty(E, np.int64)
     prev_up = np.empty(E, np.bool_)
@@ -326,11 +341,6 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     value = np.empty((E, 2))
     term_x = np.empty(E)
     term_y = np.empty(E)
-    first_arc = np.zeros(N + 1, np.int64)        # the arcs of receiver i: first_arc[i] .. first_arc[i + 1] - 1
-    for e in range(E):
-        first_arc[arcs[e, 0] + 1] += 1
-    for i in range(N):
-        first_arc[i + 1] += first_arc[i]
     history = np.empty((span, N, 2))
     bad = np.empty(E, np.bool_)
     held = np.empty((E, 2))

@@ -24,6 +24,13 @@ numbers, one generator per episode (:func:`reformation.studies.episodes.simulate
 or a batch of one: episode ``b`` then draws exactly what it draws in the NumPy engine, in
 the same order, from its own stream.
 
+Two kernels run it: :mod:`reformation.sim._kernel` one episode at a time (every feature
+above), and :mod:`reformation.sim._lanes` 64 episodes side by side in SIMD lanes, for the
+runs without a random draw and with ideal links, the single integrator and the sign laws or
+none (the paper's scenarios). Whole groups of 64 episodes go to the lanes, the rest to the
+scalar kernel; the lanes give the scalar kernel's results to the bit
+(``tests/sim/test_lanes.py``), so the split changes no number.
+
 Results agree with the NumPy engine to rounding (positions within 1e-12 m over whole runs,
 the same discrete metrics: ``tests/sim/test_compiled.py``); the two differ only in the order
 of some floating-point sums (NumPy's eq. (2) is a matrix product).
@@ -168,13 +175,19 @@ def pack(model: Model) -> tuple[np.ndarray, np.ndarray]:
 
 
 def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None = None,
-                      positions: np.ndarray | None = None) -> EpisodeTable:
+                      positions: np.ndarray | None = None, lanes: bool | None = None) -> EpisodeTable:
     """The metrics table of the episodes of ``state`` (batch ``B``) run by the compiled
     kernel; ``rng``: a generator (one episode, or a run without draws) or per-episode
     streams (``.generators``). ``threads``: episodes split over this many threads (default:
     the CPUs this process may use). ``positions``, if given, an array ``(B, steps + 1, N, 2)``
-    filled with the positions at every step (for tests: the NumPy engine's trajectory)."""
+    filled with the positions at every step (for tests: the NumPy engine's trajectory).
+    ``lanes``: run whole groups of :data:`reformation.sim._lanes.LANES` episodes in the lane
+    kernel (the scalar kernel's results, to the bit, faster), the rest in the scalar kernel;
+    default: where the lane kernel covers the run (:func:`reformation.sim._lanes.covers`) and
+    the batch holds a group. ``False`` runs the scalar kernel alone; ``True`` where the lane
+    kernel does not cover the run is an error."""
     from reformation.sim import _kernel as K
+    from reformation.sim import _lanes
     from reformation.sim.rollout import metric_context
 
     s = model.scenario
@@ -216,23 +229,50 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
         per[-2], per[-1] = per[-2][lo:hi], per[-1][lo:hi]             # pos0, head0
         return per, [o[lo:hi] for o in out]
 
+    W = _lanes.LANES
+    covered = _lanes.covers(ip, fp[K.F_NOISE], fp[K.F_MISSED])
+    if lanes and not covered:
+        raise ValueError("lanes=True: the lane kernel covers ideal links, the single integrator, the sign laws or "
+                         "none and no random draw during a run; this run is outside it")
+    grouped = W * (B // W) if (covered and lanes is not False) else 0     # episodes 0 .. grouped - 1 in lanes
+
     def run(lo, hi):
-        per, outs = sliced(lo, hi)
-        traj = positions[lo:hi] if positions is not None else no_traj
-        if own:
-            for b in range(lo, hi):
-                K.run_episodes(b - lo, b - lo + 1, gens[b], ip, fp, *per, reference, *outs, traj)
-        else:
-            K.run_episodes(0, hi - lo, one, ip, fp, *per, reference, *outs, traj)
+        """Episodes lo .. hi - 1: whole groups of lanes (lo a multiple of W), then one by one."""
+        split = min(max(lo, grouped), hi)
+        if split > lo:
+            per, outs = sliced(lo, split)
+            per = [a for at, a in enumerate(per) if at not in (4, len(per) - 1)]   # no stop_tx, no headings
+            traj = positions[lo:split] if positions is not None else no_traj
+            _lanes.run_lanes(0, (split - lo) // W, ip, fp, *per, reference, *outs, traj)
+        if hi > split:
+            lo = split
+            per, outs = sliced(lo, hi)
+            traj = positions[lo:hi] if positions is not None else no_traj
+            if own:
+                for b in range(lo, hi):
+                    K.run_episodes(b - lo, b - lo + 1, gens[b], ip, fp, *per, reference, *outs, traj)
+            else:
+                K.run_episodes(0, hi - lo, one, ip, fp, *per, reference, *outs, traj)
 
     threads = _threads(threads, B)
     if threads == 1 or (not own and isinstance(rng, np.random.Generator) and draws_random_numbers(model)):
         run(0, B)
     else:
-        run(0, 1)             # in this thread first: numba compiles (or loads) on the first call, and
-        bounds = np.linspace(1, B, threads + 1).astype(int)    # compiling from two threads at once crashes
-        with ThreadPoolExecutor(threads) as pool:
-            list(pool.map(run, bounds[:-1], bounds[1:]))
+        # each kernel runs its first chunk in this thread: numba compiles (or loads) on the first
+        # call, and compiling from two threads at once crashes; the rest is split over the threads
+        chunks, lo = [], 0
+        if grouped:
+            run(0, W)
+            cuts = np.linspace(1, grouped // W, threads + 1).astype(int) * W
+            chunks += [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+            lo = grouped
+        if lo < B:
+            run(lo, lo + 1)
+            cuts = np.linspace(lo + 1, B, threads + 1).astype(int)
+            chunks += [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
+        if chunks:
+            with ThreadPoolExecutor(threads) as pool:
+                list(pool.map(run, *zip(*chunks)))
     return _table(model, metric_context(model, B), out, out[1][:, K.O_DEADLOCKED])
 
 

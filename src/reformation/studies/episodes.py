@@ -18,7 +18,7 @@ from reformation.config.scenario import Scenario
 from reformation.sim import SimulationResult, simulate
 from reformation.config.validation import InputError, build, check, number
 
-__all__ = ["Randomization", "EpisodeStreams", "simulate_episodes"]
+__all__ = ["Randomization", "EpisodeStreams", "simulate_episodes", "episode_starts"]
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,16 @@ def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,
     if not ids or any(not isinstance(b, (int, np.integer)) or isinstance(b, bool) or b < 0 for b in ids):
         raise InputError(f"episodes must be a positive count or a list of indices >= 0; got {episodes!r}")
     seed = scenario.simulation.seed if seed is None else seed
+    gens, positions, specs = episode_starts(scenario, ids, seed, randomization)
+    return simulate(scenario, initial_positions=positions, record=record, progress=progress,
+                    rng=EpisodeStreams(gens), obstacle_specs=specs, threads=threads)
+
+
+def episode_starts(scenario: Scenario, ids, seed: int, randomization: Randomization = Randomization()):
+    """The per-episode generators of episodes ``ids`` (``default_rng([seed, b])``), their
+    randomized starting positions ``(B, N, 2)`` and obstacle specs (what
+    :func:`simulate_episodes` passes to :func:`~reformation.sim.simulate`), each episode's
+    perturbations drawn first from its own stream."""
     gens = [np.random.default_rng([seed, int(b)]) for b in ids]
     N = scenario.agents.count
     base = np.asarray(scenario.agents.positions, float)
@@ -102,5 +112,4 @@ def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,
         if spec["kind"] == "linear":
             spec["velocity"] = np.asarray(spec["velocity"], float) + dv
         specs.append(spec)
-    return simulate(scenario, initial_positions=positions, record=record, progress=progress,
-                    rng=EpisodeStreams(gens), obstacle_specs=specs, threads=threads)
+    return gens, positions, specs
