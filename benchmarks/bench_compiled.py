@@ -34,7 +34,10 @@ and the studies. The NumPy engine (`reformation.sim.step`, the stages in one rol
 is the readable reference and runs everything; the compiled engine
 (`reformation.sim._kernel`, compiled by numba, which the default install brings) runs
 whole episodes of small formations one after another in compiled loops, split over threads
-(`threads=`; default: the CPUs the process may use). `auto` takes the compiled engine
+(`threads=`; default: the CPUs the process may use). Where a run draws no random number and
+has ideal links, the single integrator and the sign laws or none (the paper's scenarios),
+whole groups of 64 episodes run side by side in SIMD lanes (`reformation.sim._lanes`), with
+the scalar kernel's results to the bit (`tests/sim/test_lanes.py`). `auto` takes the compiled engine
 where it applies; `result.engine` says which engine ran and `result.engine_note` why not the
 compiled one where it did not (`reformation run --episodes` prints it and writes it into
 `metrics.json`). `backend = "compiled"` on a run it does not cover is an error naming the

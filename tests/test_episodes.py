@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from reformation.studies.episodes import EpisodeStreams, Randomization, simulate_episodes
 from reformation.config.scenario import load_scenario
@@ -77,3 +79,15 @@ def test_a_negative_zero_std_is_zero():
     r = Randomization.from_table({"position_std": -0.0})
     assert r.position_std == 0.0 and math.copysign(1.0, r.position_std) == 1.0
     simulate_episodes(load_scenario("paper-linear", {"simulation.duration": 0.5}), 2, randomization=r)
+
+
+@settings(max_examples=50, deadline=None)
+@given(seed=st.one_of(st.integers(0, 2**32 - 1), st.integers(2**32, 2**70)), b=st.integers(0, 2**33))
+def test_an_episodes_stream_is_default_rng_of_seed_and_index(seed, b):
+    """episode_stream passes the entropy as uint32 words where it can: the generator must be
+    numpy.random.default_rng([seed, b]) itself, state and draws."""
+    from reformation.studies.episodes import episode_stream
+
+    got, ref = episode_stream(seed, b), np.random.default_rng([seed, b])
+    assert got.bit_generator.state == ref.bit_generator.state
+    assert np.array_equal(got.random(3), ref.random(3))

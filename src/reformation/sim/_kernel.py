@@ -15,7 +15,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.extending import intrinsic
 
 # --- packed parameters ------------------------------------------------------------------
 
@@ -49,10 +50,39 @@ def _sgn0(x):
     return 1.0 if x >= 0 else -1.0
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
-def sign_push(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor):
+@intrinsic
+def _root(typingctx, x):
+    """``math.sqrt`` of a float as LLVM's ``llvm.sqrt`` (IEEE's correctly rounded square root,
+    the same number): numba's ``math.sqrt`` calls libm's ``sqrt``, which LLVM does not
+    vectorise where it cannot show the argument is not negative (the lane kernel's loops)."""
+    sig = types.float64(types.float64)
+
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.sqrt", [args[0].type])
+        return builder.call(fn, args)
+
+    return sig, codegen
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _max(a, b):
+    """``max(a, b)`` as numba computes it (``b if b > a else a``), which numba lowers through a
+    call that LLVM does not inline before it vectorises."""
+    return b if b > a else a
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _min(a, b):
+    """``min(a, b)`` as numba computes it (``b if b < a else a``)."""
+    return b if b < a else a
+
+
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def push_select(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor):
     """Eqs. (4)-(8) of one agent-obstacle pair (:func:`reformation.avoidance.sign_laws.sign_push`):
-    ``P`` the obstacle relative to the agent, ``V`` the relative velocity; the push ``(x, y)``."""
+    ``P`` the obstacle relative to the agent, ``V`` the relative velocity; the push ``(x, y)``,
+    ``(0, 0)`` outside the gate. Written without a branch (the gate is a select), so that the
+    lane kernel's loop over 64 episodes of it vectorises."""
     cross = Vx * Py - Vy * Px if avoiding else Px * Vy - Py * Vx
     s = _sgn0(cross)
     if axis_factor:
@@ -60,14 +90,20 @@ def sign_push(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_facto
     else:
         H, J = _sgn0(Vy), _sgn0(Vx)
     mc = Px * Vy - Py * Vx
-    speed = math.sqrt(Vx * Vx + Vy * Vy)
+    speed = _root(Vx * Vx + Vy * Vy)
     dm = abs(mc) / speed if speed > 1e-12 else np.inf
     gate = dm <= prot
     if approach_gate:
-        gate = gate and (Px * Vx + Py * Vy) > 0
-    if not gate:
-        return 0.0, 0.0
-    return gain * (s * H) / max(abs(Px), q), gain * (-s * J) / max(abs(Py), q)
+        gate = gate & ((Px * Vx + Py * Vy) > 0)
+    ex = gain * (s * H) / _max(abs(Px), q)
+    ey = gain * (-s * J) / _max(abs(Py), q)
+    return (ex if gate else 0.0), (ey if gate else 0.0)
+
+
+@njit(cache=True, nogil=True, error_model='numpy')
+def sign_push(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor):
+    """Eqs. (4)-(8) of one agent-obstacle pair (:func:`push_select`)."""
+    return push_select(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor)
 
 
 @njit(cache=True, nogil=True, error_model='numpy')

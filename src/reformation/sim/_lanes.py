@@ -17,8 +17,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit, types
-from numba.extending import intrinsic
+from numba import njit
 
 from reformation.sim._kernel import (
     DYN_SINGLE, E_BREAKS, E_RECOVERIES, F_AGENT_RADIUS, F_DEADLOCK_DISTANCE, F_DEADLOCK_PROGRESS, F_DT, F_ETA,
@@ -29,10 +28,10 @@ from reformation.sim._kernel import (
     O_FINAL_ALL_UP, O_FINAL_EMAX, O_FIRST_BREAK, O_LOST, O_MAX_LINK_OUTAGE, O_MAX_LOSS, O_MAX_OUTAGE,
     O_MIN_CLEARANCE, O_MIN_SEP, O_PEAK, O_PEAK_AFTER, O_SENT, O_SETTLE_TIME, O_SUM_MAX, O_SUM_RMS,
     O_WITHIN_SINCE, A_AVOID_STEPS, A_EFFORT, A_MIN_CLEARANCE, A_PATH, A_PROTECTION_STEPS, TRACK_BLOCK, _HIGH, _LOW,
-    _pairwise_sum, _sgn0, _sqrt_gt, _sqrt_le, _sqrt_lt, _tracks, arc_index, numpy_sum,
+    _max, _min, _pairwise_sum, _root, _sqrt_gt, _sqrt_le, _sqrt_lt, _tracks, arc_index, numpy_sum, push_select,
 )
 
-# numba cache: compiled with reformation.sim._kernel sha256 fd7e595830e94789
+# numba cache: compiled with reformation.sim._kernel sha256 afa65c54249e88a9
 
 #: Episodes side by side. LLVM vectorises a loop of 64 (four AVX2 registers of 4 doubles per
 #: operation, 16 times); a loop of 8 it unrolls into scalar code instead.
@@ -45,33 +44,6 @@ def covers(ip, noise: float, missed: float) -> bool:
     laws or none, and no random draw during a run."""
     estimate_draws = ip[I_ORACLE] == 0 and (noise > 0 or missed > 0)
     return bool(ip[I_IDEAL] == 1 and ip[I_DYNAMICS] == DYN_SINGLE and ip[I_LAW] != LAW_APF and not estimate_draws)
-
-
-@intrinsic
-def _root(typingctx, x):
-    """``math.sqrt`` of a float as LLVM's ``llvm.sqrt`` (IEEE's correctly rounded square root,
-    the same number): numba calls libm's ``sqrt``, which LLVM does not vectorise where it
-    cannot show the argument is not negative."""
-    sig = types.float64(types.float64)
-
-    def codegen(context, builder, signature, args):
-        fn = builder.module.declare_intrinsic("llvm.sqrt", [args[0].type])
-        return builder.call(fn, args)
-
-    return sig, codegen
-
-
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
-def _max(a, b):
-    """``max(a, b)`` as numba computes it (``b if b > a else a``), which numba lowers through a
-    call that LLVM does not inline before it vectorises."""
-    return b if b > a else a
-
-
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
-def _min(a, b):
-    """``min(a, b)`` as numba computes it (``b if b < a else a``)."""
-    return b if b < a else a
 
 
 @njit(cache=True, nogil=True, error_model='numpy')
@@ -121,6 +93,23 @@ def _row_gt(a, row, r, r2, out):
     return some
 
 
+@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+def _perceived(oracle, l, i, m, kk, t, ox, oy, ovx, ovy, s_px, s_py, s_vx, s_vy, s_time):
+    """Obstacle ``m`` as agent ``i`` of lane ``l`` perceives it: its place and velocity
+    (oracle: the true ones; estimate: the last sample carried forward at its estimated
+    velocity)."""
+    if oracle:
+        return ox[kk, m, l], oy[kk, m, l], ovx[kk, m, l], ovy[kk, m, l]
+    ago = t - s_time[i, m, l]
+    vx, vy = s_vx[i, m, l], s_vy[i, m, l]
+    return s_px[i, m, l] + vx * ago, s_py[i, m, l] + vy * ago, vx, vy
+
+
+#: Below this many lanes that know an obstacle, the law runs in those lanes alone (scalar)
+#: rather than in all 64 (vector).
+FEW = 8
+
+
 @njit(cache=True, nogil=True, error_model='numpy')
 def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, ref_vel, kind, origin, tvel, center,
               radius, omega, phase, t0, speed, vertices, loop, seg, seg_len, cum, obstacle_radius, pos0, reference,
@@ -148,9 +137,12 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
     agent_r2 = agent_r * agent_r
     metric_prot = fp[F_METRIC_PROT]
     metric_prot2 = metric_prot * metric_prot
+    prot_high2 = metric_prot2 * _HIGH
+    agent_high2 = agent_r2 * _HIGH
     settle_tol, restore_tol = fp[F_SETTLE_TOL], fp[F_RESTORE_TOL]
     window, dl_distance, dl_progress = ip[I_DEADLOCK_WINDOW], fp[F_DEADLOCK_DISTANCE], fp[F_DEADLOCK_PROGRESS]
     dl_distance2 = dl_distance * dl_distance
+    dl_low2 = dl_distance2 * _LOW
     hit_r2 = np.empty(M)
     for m in range(M):
         hit_r2[m] = obstacle_radius[m] * obstacle_radius[m]
@@ -183,8 +175,9 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
     s_vy = np.empty((N, _max(M, 1), W))
     s_time = np.empty((N, _max(M, 1), W))
     s_count = np.empty((N, _max(M, 1), W), np.int64)
-    in_hit = np.empty((N, _max(M, 1), W), np.bool_)
+    in_hit = np.empty((N, _max(M, 1), W), np.bool_)       # contact at the last frame
     in_agent_hit = np.empty((_max(n_pairs, 1), W), np.bool_)
+    stalls = np.empty(N, np.bool_)                      # some lane's agent i has a stall (a peak)
     term_x = np.empty((W, _max(E, 1)))             # eq. (2) terms of dense receivers, per lane
     term_y = np.empty((W, _max(E, 1)))
     column = np.empty(N)
@@ -266,6 +259,13 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                 dl_since[i, l] = 0
                 dl_x[i, l] = dl_y[i, l] = 0.0
                 dl_dead[i, l] = False
+            stalls[i] = False
+            for m in range(M):
+                for l in range(W):
+                    in_hit[i, m, l] = False
+        for q in range(n_pairs):
+            for l in range(W):
+                in_agent_hit[q, l] = False
         for l in range(W):
             b = b0 + l
             for e in range(E):
@@ -355,6 +355,13 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                 for i in range(N):
                     for m in range(M):
                         _row_le(od2, i * M + m, R, R2, flag)
+                        some = False
+                        for l in range(W):
+                            some |= flag[l]
+                        if not some:                # out of range in every lane: no sample
+                            for l in range(W):
+                                s_count[i, m, l] = 0
+                            continue
                         for l in range(W):
                             inr = flag[l]
                             elapsed = t - s_time[i, m, l]
@@ -437,46 +444,35 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                         else:
                             for l in range(W):
                                 flag[l] = s_count[i, m, l] >= 2
-                        some = False
+                        count = 0
                         for l in range(W):
-                            some |= flag[l]
-                        if not some:                # no lane knows obstacle m: every push is 0.0
+                            count += 1 if flag[l] else 0
+                        if count == 0:              # no lane knows obstacle m: every push is 0.0
                             if m > 0:
                                 for l in range(W):
                                     ux[l] = ux[l] + 0.0
                                     uy[l] = uy[l] + 0.0
                             continue
-                        for l in range(W):
-                            pix, piy = px[i, l], py[i, l]
-                            known = flag[l]
-                            if oracle:
-                                cx, cy = ox[kk, m, l], oy[kk, m, l]
-                                vx, vy = ovx[kk, m, l], ovy[kk, m, l]
-                            else:
-                                ago = t - s_time[i, m, l]
-                                vx, vy = s_vx[i, m, l], s_vy[i, m, l]
-                                cx = s_px[i, m, l] + vx * ago
-                                cy = s_py[i, m, l] + vy * ago
-                            Px, Py = cx - pix, cy - piy
-                            Vx, Vy = nx[l] - vx, ny[l] - vy
-                            cross = Vx * Py - Vy * Px if avoiding else Px * Vy - Py * Vx
-                            s = _sgn0(cross)
-                            if axis_factor:
-                                H, J = _sgn0(Px * Vx * Vy), _sgn0(Py * Vy * Vx)
-                            else:
-                                H, J = _sgn0(Vy), _sgn0(Vx)
-                            mc = Px * Vy - Py * Vx
-                            spd = _root(Vx * Vx + Vy * Vy)
-                            dm = abs(mc) / spd if spd > 1e-12 else np.inf
-                            gate = known & (dm <= prot_r)
-                            if approach_gate:
-                                gate = gate & ((Px * Vx + Py * Vy) > 0)
-                            ex = eta * (s * H) / _max(abs(Px), q_clip)
-                            ey = eta * (-s * J) / _max(abs(Py), q_clip)
-                            ex = ex if gate else 0.0
-                            ey = ey if gate else 0.0
-                            ux[l] = ex if m == 0 else ux[l] + ex
-                            uy[l] = ey if m == 0 else uy[l] + ey
+                        if count > FEW:        # many lanes know it: the law in every lane, kept where known
+                            for l in range(W):
+                                cx, cy, vx, vy = _perceived(oracle, l, i, m, kk, t, ox, oy, ovx, ovy, s_px, s_py, s_vx,
+                                                            s_vy, s_time)
+                                ex, ey = push_select(cx - px[i, l], cy - py[i, l], nx[l] - vx, ny[l] - vy, eta, prot_r,
+                                               q_clip, approach_gate, avoiding, axis_factor)
+                                ex = ex if flag[l] else 0.0
+                                ey = ey if flag[l] else 0.0
+                                ux[l] = ex if m == 0 else ux[l] + ex
+                                uy[l] = ey if m == 0 else uy[l] + ey
+                        else:                       # a few: the law in those lanes only
+                            for l in range(W):
+                                ex = ey = 0.0
+                                if flag[l]:
+                                    cx, cy, vx, vy = _perceived(oracle, l, i, m, kk, t, ox, oy, ovx, ovy, s_px, s_py,
+                                                                s_vx, s_vy, s_time)
+                                    ex, ey = push_select(cx - px[i, l], cy - py[i, l], nx[l] - vx, ny[l] - vy, eta,
+                                                   prot_r, q_clip, approach_gate, avoiding, axis_factor)
+                                ux[l] = ex if m == 0 else ux[l] + ex
+                                uy[l] = ey if m == 0 else uy[l] + ey
                 # formation error, deadlock, proximity, effort and the step
                 offx, offy = offsets[i, 0] - olx, offsets[i, 1] - oly
                 stopped = t >= stop_move[i]
@@ -490,14 +486,20 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                     sq_sum[l] += e2
                     emax[l] = ei if i == 0 else _max(emax[l], ei)
                 rix, riy = reference[k, i, 0], reference[k, i, 1]
+                maybe = False                       # some lane may be farther than dl_distance
                 for l in range(W):
                     dx = px[i, l] - rix
                     dy = py[i, l] - riy
-                    dd2[0, l] = dx * dx + dy * dy
-                if not _row_gt(dd2, 0, dl_distance, dl_distance2, flag):
-                    for l in range(W):              # every lane near its reference: no stall
-                        dl_peak[i, l] = np.nan
+                    d2 = dx * dx + dy * dy
+                    dd2[0, l] = d2
+                    maybe |= d2 >= dl_low2
+                if not (maybe and _row_gt(dd2, 0, dl_distance, dl_distance2, flag)):
+                    if stalls[i]:                   # every lane near its reference: no stall
+                        for l in range(W):
+                            dl_peak[i, l] = np.nan
+                        stalls[i] = False
                 else:
+                    stalls[i] = True
                     for l in range(W):              # deadlock_step, its branches as selects
                         pix, piy = px[i, l], py[i, l]
                         d2 = dd2[0, l]
@@ -535,12 +537,19 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                         prot[l] = False
                     for m in range(M):
                         row = i * M + m
+                        hit_high2 = hit_r2[m] * _HIGH
+                        maybe = False               # a lane in contact, or that may be, or in protection
+                        for l in range(W):
+                            d2 = od2[row, l]
+                            near2[l] = _min(near2[l], d2)
+                            maybe |= (d2 <= hit_high2) | (d2 <= prot_high2) | in_hit[i, m, l]
+                        if not maybe:               # none: no contact, no onset, no protection from m
+                            continue
                         _row_lt(od2, row, obstacle_radius[m], hit_r2[m], flag)
                         _row_le(od2, row, metric_prot, metric_prot2, flag2)
                         for l in range(W):
-                            near2[l] = _min(near2[l], od2[row, l])
                             hit = flag[l]
-                            collisions[l] += 1 if hit & (first | ~in_hit[i, m, l]) else 0
+                            collisions[l] += 1 if hit & ~in_hit[i, m, l] else 0
                             in_hit[i, m, l] = hit
                             any_hit[l] = any_hit[l] | hit
                             prot[l] = prot[l] | flag2[l]
@@ -552,11 +561,17 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                 collision_steps[l] += 1 if any_hit[l] & (not last) else 0
                 near2[l] = np.inf
             for q in range(n_pairs):
+                maybe = False
+                for l in range(W):
+                    d2 = pd2[q, l]
+                    near2[l] = _min(near2[l], d2)
+                    maybe |= (d2 <= agent_high2) | in_agent_hit[q, l]
+                if not maybe:
+                    continue
                 _row_lt(pd2, q, agent_r, agent_r2, flag)
                 for l in range(W):
-                    near2[l] = _min(near2[l], pd2[q, l])
                     hit = flag[l]
-                    agent_collisions[l] += 1 if hit & (first | ~in_agent_hit[q, l]) else 0
+                    agent_collisions[l] += 1 if hit & ~in_agent_hit[q, l] else 0
                     in_agent_hit[q, l] = hit
             for l in range(W):
                 min_d2_sep[l] = _min(min_d2_sep[l], near2[l])

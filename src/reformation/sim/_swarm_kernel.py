@@ -33,7 +33,7 @@ from reformation.sim._kernel import _sqrt_le, _sqrt_lt, sign_push
 
 # numba's disk cache sees this file's text only: the line below changes with _kernel.py's source
 # (tests/test_kernel_cache.py), so that a change there recompiles this module's kernels.
-# numba cache: compiled with reformation.sim._kernel sha256 fd7e595830e94789
+# numba cache: compiled with reformation.sim._kernel sha256 afa65c54249e88a9
 
 _INF = np.inf
 _FAR = -(1 << 40)          # the cell index of a coordinate no grid can reach

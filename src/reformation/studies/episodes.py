@@ -92,12 +92,23 @@ def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,
                     rng=EpisodeStreams(gens), obstacle_specs=specs, threads=threads)
 
 
+def episode_stream(seed: int, b: int) -> np.random.Generator:
+    """Episode ``b``'s own generator: ``numpy.random.default_rng([seed, b])``. Where both fit
+    in 32 bits the entropy is passed as the uint32 words NumPy would make of the list (the
+    same generator, without the list's conversion, which is most of the cost of 10,000 of
+    them)."""
+    seed, b = int(seed), int(b)
+    if 0 <= seed < 2**32 and 0 <= b < 2**32:
+        return np.random.default_rng(np.array([seed, b], np.uint32))
+    return np.random.default_rng([seed, b])
+
+
 def episode_starts(scenario: Scenario, ids, seed: int, randomization: Randomization = Randomization()):
     """The per-episode generators of episodes ``ids`` (``default_rng([seed, b])``), their
     randomized starting positions ``(B, N, 2)`` and obstacle specs (what
     :func:`simulate_episodes` passes to :func:`~reformation.sim.simulate`), each episode's
     perturbations drawn first from its own stream."""
-    gens = [np.random.default_rng([seed, int(b)]) for b in ids]
+    gens = [episode_stream(seed, b) for b in ids]
     N = scenario.agents.count
     base = np.asarray(scenario.agents.positions, float)
     positions = np.stack([base + g.normal(0.0, randomization.position_std, (N, 2)) for g in gens])
