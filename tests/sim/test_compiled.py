@@ -162,11 +162,11 @@ def test_an_obstacle_at_the_end_of_its_path_is_at_rest():
     assert ref.arrays["avoidance_active_steps"].sum() > 0          # the formation does meet it
 
 
-def test_a_dense_formation_sums_long_runs_in_numpys_order():
-    """12 agents on a ring, every arc of the complete graph: each receiver sums 11 terms of
-    eq. (2), past the 8 from which NumPy's pairwise order splits the sum (the kernel's long
-    path), and the RMS error sums 12 squared errors the same way."""
-    n = 12
+@pytest.mark.parametrize("n", [8, 12])
+def test_a_dense_formation_sums_long_runs_in_numpys_order(n):
+    """n agents on a ring, every arc of the complete graph: each receiver sums n - 1 terms of
+    eq. (2), and the RMS error sums n squared errors, in NumPy's order: with 8 terms or more
+    NumPy sums pairwise (8 accumulators), below 8 in order (the kernel's two paths)."""
     angle = np.arange(n) * 2 * np.pi / n
     offsets = np.c_[1.2 * np.cos(angle), 1.2 * np.sin(angle)]
     offsets -= offsets[-1]                                   # the leader, agent 12, at its own slot

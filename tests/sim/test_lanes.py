@@ -112,10 +112,11 @@ def test_lanes_equal_numpy_on_a_batch_of_paper_linear():
     assert_tables_agree(got, ref)
 
 
-def test_a_dense_formation_in_lanes():
-    """12 agents, the complete graph: eq. (2) sums of 11 terms and the RMS error of 12 take
-    NumPy's pairwise order, per lane."""
-    n = 12
+@pytest.mark.parametrize("n", [8, 12])
+def test_a_dense_formation_in_lanes(n):
+    """n agents, the complete graph: eq. (2) sums of n - 1 terms and the RMS error of n take
+    NumPy's pairwise order, per lane; 8 is the first count that NumPy sums pairwise (with 8
+    accumulators), 7 the last it sums in order."""
     angle = np.arange(n) * 2 * np.pi / n
     offsets = np.c_[1.2 * np.cos(angle), 1.2 * np.sin(angle)]
     offsets -= offsets[-1]
