@@ -105,11 +105,6 @@ def _perceived(oracle, l, i, m, kk, t, ox, oy, ovx, ovy, s_px, s_py, s_vx, s_vy,
     return s_px[i, m, l] + vx * ago, s_py[i, m, l] + vy * ago, vx, vy
 
 
-#: Below this many lanes that know an obstacle, the law runs in those lanes alone (scalar)
-#: rather than in all 64 (vector).
-FEW = 8
-
-
 @njit(cache=True, nogil=True, error_model='numpy')
 def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, ref_vel, kind, origin, tvel, center,
               radius, omega, phase, t0, speed, vertices, loop, seg, seg_len, cum, obstacle_radius, pos0, reference,
@@ -444,35 +439,24 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                         else:
                             for l in range(W):
                                 flag[l] = s_count[i, m, l] >= 2
-                        count = 0
+                        some = False
                         for l in range(W):
-                            count += 1 if flag[l] else 0
-                        if count == 0:              # no lane knows obstacle m: every push is 0.0
+                            some |= flag[l]
+                        if not some:                # no lane knows obstacle m: every push is 0.0
                             if m > 0:
                                 for l in range(W):
                                     ux[l] = ux[l] + 0.0
                                     uy[l] = uy[l] + 0.0
                             continue
-                        if count > FEW:        # many lanes know it: the law in every lane, kept where known
-                            for l in range(W):
-                                cx, cy, vx, vy = _perceived(oracle, l, i, m, kk, t, ox, oy, ovx, ovy, s_px, s_py, s_vx,
-                                                            s_vy, s_time)
-                                ex, ey = push_select(cx - px[i, l], cy - py[i, l], nx[l] - vx, ny[l] - vy, eta, prot_r,
-                                               q_clip, approach_gate, avoiding, axis_factor)
-                                ex = ex if flag[l] else 0.0
-                                ey = ey if flag[l] else 0.0
-                                ux[l] = ex if m == 0 else ux[l] + ex
-                                uy[l] = ey if m == 0 else uy[l] + ey
-                        else:                       # a few: the law in those lanes only
-                            for l in range(W):
-                                ex = ey = 0.0
-                                if flag[l]:
-                                    cx, cy, vx, vy = _perceived(oracle, l, i, m, kk, t, ox, oy, ovx, ovy, s_px, s_py,
-                                                                s_vx, s_vy, s_time)
-                                    ex, ey = push_select(cx - px[i, l], cy - py[i, l], nx[l] - vx, ny[l] - vy, eta,
-                                                   prot_r, q_clip, approach_gate, avoiding, axis_factor)
-                                ux[l] = ex if m == 0 else ux[l] + ex
-                                uy[l] = ey if m == 0 else uy[l] + ey
+                        for l in range(W):          # the law in every lane, kept where known
+                            cx, cy, vx, vy = _perceived(oracle, l, i, m, kk, t, ox, oy, ovx, ovy, s_px, s_py, s_vx,
+                                                        s_vy, s_time)
+                            ex, ey = push_select(cx - px[i, l], cy - py[i, l], nx[l] - vx, ny[l] - vy, eta, prot_r,
+                                                 q_clip, approach_gate, avoiding, axis_factor)
+                            ex = ex if flag[l] else 0.0
+                            ey = ey if flag[l] else 0.0
+                            ux[l] = ex if m == 0 else ux[l] + ex
+                            uy[l] = ey if m == 0 else uy[l] + ey
                 # formation error, deadlock, proximity, effort and the step
                 offx, offy = offsets[i, 0] - olx, offsets[i, 1] - oly
                 stopped = t >= stop_move[i]
