@@ -82,12 +82,44 @@ def test_a_negative_zero_std_is_zero():
 
 
 @settings(max_examples=50, deadline=None)
-@given(seed=st.one_of(st.integers(0, 2**32 - 1), st.integers(2**32, 2**70)), b=st.integers(0, 2**33))
+@given(seed=st.one_of(st.integers(0, 2**32 - 1), st.integers(2**32, 2**70)),
+       b=st.one_of(st.just(0), st.integers(0, 2**33), st.integers(2**64, 2**200)))
 def test_an_episodes_stream_is_default_rng_of_seed_and_index(seed, b):
-    """episode_stream passes the entropy as uint32 words where it can: the generator must be
-    numpy.random.default_rng([seed, b]) itself, state and draws."""
+    """episode_stream passes the entropy as one integer where it can: the generator must be
+    numpy.random.default_rng([seed, b]) itself, state and draws (b = 0 and b of more than one
+    word included)."""
     from reformation.studies.episodes import episode_stream
 
     got, ref = episode_stream(seed, b), np.random.default_rng([seed, b])
     assert got.bit_generator.state == ref.bit_generator.state
     assert np.array_equal(got.random(3), ref.random(3))
+
+
+@pytest.mark.parametrize("std", [(0.2, 0.3, 0.05), (0.0, 0.1, 0.0)])
+def test_episode_starts_are_the_draws_one_call_at_a_time(std):
+    """episode_starts draws each stream's numbers in one call; the reference here draws them
+    one ``normal`` call at a time, in the documented order (positions, then per obstacle its
+    position and velocity), from ``default_rng([seed, b])``: the same bits."""
+    from reformation.studies.episodes import Randomization, episode_starts
+
+    s = load_scenario("paper-linear", {"obstacles": [
+        {"motion": "linear", "position": [5.0, 7.0], "velocity": [-0.1, -0.1]},
+        {"motion": "circular", "center": [3.0, 3.0], "radius": 1.0},
+        {"motion": "static", "position": [1.0, 6.0]},
+        {"motion": "waypoints", "waypoints": [[0.0, 0.0], [1.0, 1.0]], "speed": 0.2}]})
+    r = Randomization(position_std=std[0], obstacle_position_std=std[1], obstacle_velocity_std=std[2])
+    ids = [0, 3, 7]
+    _, positions, specs = episode_starts(s, ids, 11, r)
+    base = np.asarray(s.agents.positions, float)
+    for row, b in enumerate(ids):
+        g = np.random.default_rng([11, b])
+        assert np.array_equal(positions[row], base + g.normal(0.0, r.position_std, (s.agents.count, 2)))
+        for o, spec in zip(s.obstacles, specs):
+            dp, dv = g.normal(0.0, r.obstacle_position_std, 2), g.normal(0.0, r.obstacle_velocity_std, 2)
+            ref = o.track()
+            if ref["kind"] == "circular":
+                assert np.array_equal(spec["center"][row], np.asarray(ref["center"], float) + dp)
+            elif ref["kind"] in ("static", "linear"):
+                assert np.array_equal(spec["origin"][row], np.asarray(ref["origin"], float) + dp)
+            if ref["kind"] == "linear":
+                assert np.array_equal(spec["velocity"][row], np.asarray(ref["velocity"], float) + dv)

@@ -93,13 +93,15 @@ def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,
 
 
 def episode_stream(seed: int, b: int) -> np.random.Generator:
-    """Episode ``b``'s own generator: ``numpy.random.default_rng([seed, b])``. Where both fit
-    in 32 bits the entropy is passed as the uint32 words NumPy would make of the list (the
-    same generator, without the list's conversion, which is most of the cost of 10,000 of
-    them)."""
+    """Episode ``b``'s own generator: ``numpy.random.default_rng([seed, b])``. Where ``seed``
+    fits in 32 bits the entropy is passed as the one integer ``seed + b 2**32``, whose uint32
+    words NumPy makes are the list's (``[seed, b]``, less a trailing zero word, which
+    ``SeedSequence`` mixes in as it mixes a missing one): the same generator, a third faster
+    to make than from a uint32 array and about half the time of the list (what 10,000
+    episodes pay before they run)."""
     seed, b = int(seed), int(b)
-    if 0 <= seed < 2**32 and 0 <= b < 2**32:
-        return np.random.default_rng(np.array([seed, b], np.uint32))
+    if 0 <= seed < 2**32 and b >= 0:
+        return np.random.default_rng(seed | (b << 32))
     return np.random.default_rng([seed, b])
 
 
@@ -109,14 +111,20 @@ def episode_starts(scenario: Scenario, ids, seed: int, randomization: Randomizat
     :func:`simulate_episodes` passes to :func:`~reformation.sim.simulate`), each episode's
     perturbations drawn first from its own stream."""
     gens = [episode_stream(seed, b) for b in ids]
-    N = scenario.agents.count
+    N, M = scenario.agents.count, len(scenario.obstacles)
     base = np.asarray(scenario.agents.positions, float)
-    positions = np.stack([base + g.normal(0.0, randomization.position_std, (N, 2)) for g in gens])
+    # each stream's draws in one call: the positions (N, 2), then per obstacle its position
+    # and its velocity (2 each); ``normal(0, std)`` is ``0 + std z`` of the standard normal
+    # ``z`` that ``standard_normal`` draws in the same order, so these are its numbers
+    z = np.stack([g.standard_normal(2 * N + 4 * M) for g in gens]) if gens else np.zeros((0, 2 * N + 4 * M))
+    B = len(gens)
+    positions = base + (0.0 + randomization.position_std * z[:, :2 * N]).reshape(B, N, 2)
     specs = []
-    for o in scenario.obstacles:
+    for m, o in enumerate(scenario.obstacles):
         spec = o.track()
-        dp = np.stack([g.normal(0.0, randomization.obstacle_position_std, 2) for g in gens])
-        dv = np.stack([g.normal(0.0, randomization.obstacle_velocity_std, 2) for g in gens])
+        at = 2 * N + 4 * m
+        dp = 0.0 + randomization.obstacle_position_std * z[:, at:at + 2]
+        dv = 0.0 + randomization.obstacle_velocity_std * z[:, at + 2:at + 4]
         if spec["kind"] in ("static", "linear", "circular"):   # waypoint paths are not perturbed
             key = "center" if spec["kind"] == "circular" else "origin"
             spec[key] = np.asarray(spec[key], float) + dp
