@@ -193,6 +193,25 @@ def test_an_interrupted_command_leaves_nothing(command, sig, tmp_path):
     assert entries(tmp_path) == []                # neither X nor a staging folder
 
 
+@pytest.mark.parametrize("plugin, code, err", [
+    ("exec('raise KeyboardInterrupt')\n", 130, "reformation: interrupted\n"),
+    ("try:\n    exec('raise KeyboardInterrupt')\nexcept KeyboardInterrupt:\n    pass\n", 0, ""),
+])
+def test_an_interrupt_inside_an_exec_of_a_string_keeps_the_commands_status(tmp_path, plugin, code, err):
+    """The interrupt tests' flake, made certain: CPython records a KeyboardInterrupt that
+    leaves an ``exec`` of a string (dataclasses build their methods so, while a module
+    imports) as unhandled, and ``python -m`` then ends the process with SIGINT's status (-2)
+    even where the command caught it and returned its own. A SIGTERM that lands while
+    ``compare`` imports Dask hit this about one time in five. Here a plugin module raises the
+    interrupt inside such an exec at import (the command's own handler then takes it), or
+    raises and catches it there (the command then runs as if nothing happened)."""
+    (tmp_path / "in_exec.py").write_text(plugin)
+    env = {**os.environ, "PYTHONPATH": f"{tmp_path}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.run([sys.executable, "-m", "reformation.cli", "--plugin", "in_exec", "scenarios"],
+                          capture_output=True, text=True, env=env, cwd=tmp_path)
+    assert (proc.returncode, proc.stderr) == (code, err)
+
+
 def test_an_interrupted_run_into_a_previous_run_leaves_that_run_as_it_was(tmp_path):
     out = tmp_path / "X"
     assert main(["run", "paper-linear", "--set", "simulation.duration=1.0", "--no-figures", "--out", str(out)]) == 0

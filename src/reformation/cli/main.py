@@ -153,6 +153,18 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if argv is None and threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGINT, signal.SIG_IGN)
+            _forget_caught_interrupts()
+
+
+def _forget_caught_interrupts() -> None:
+    """CPython records a ``KeyboardInterrupt`` that leaves an ``exec`` of a string as one
+    nobody handled, even where a caller catches it later (dataclasses and namedtuples build
+    their methods so, at import: a SIGTERM that lands while ``compare`` imports Dask raised
+    it there), and ``python -m reformation.cli`` then ends with SIGINT's status instead of
+    the command's. Every evaluation of a string starts by clearing that record, so one empty
+    evaluation, once the command has its status, clears it
+    (``tests/test_cli_outputs.py::test_an_interrupt_inside_an_exec_of_a_string_keeps_the_commands_status``)."""
+    exec("pass")
 
 
 def _main(argv: list[str] | None) -> int:
