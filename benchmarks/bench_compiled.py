@@ -36,8 +36,10 @@ is the readable reference and runs everything; the compiled engine
 whole episodes of small formations one after another in compiled loops, split over threads
 (`threads=`; default: the CPUs the process may use). Where a run draws no random number and
 has ideal links, the single integrator and the sign laws or none (the paper's scenarios),
-whole groups of 64 episodes run side by side in SIMD lanes (`reformation.sim._lanes`), with
-the scalar kernel's results to the bit (`tests/sim/test_lanes.py`). `auto` takes the compiled engine
+a batch of 64 episodes or more runs in groups of 64 side by side in SIMD lanes
+(`reformation.sim._lanes`; the last group filled up with copies of episode 0, whose results
+are dropped, so that such a batch compiles one kernel, not two), with the scalar kernel's
+results to the bit (`tests/sim/test_lanes.py`). `auto` takes the compiled engine
 where it applies; `result.engine` says which engine ran and `result.engine_note` why not the
 compiled one where it did not (`reformation run --episodes` prints it and writes it into
 `metrics.json`). `backend = "compiled"` on a run it does not cover is an error naming the
@@ -65,13 +67,11 @@ follows it (its pairwise sum for the RMS error, the square root before every com
 a radius)."""
 RAND = Randomization(position_std=0.2, obstacle_position_std=0.2, obstacle_velocity_std=0.01)
 COLD = """
-import time; t0 = time.perf_counter()
+import sys, time; t0 = time.perf_counter()
 from reformation.config.scenario import load_scenario
 from reformation.studies.episodes import simulate_episodes
-r = simulate_episodes(load_scenario("paper-linear", {"simulation.backend": "compiled"}), 1)
-t1 = time.perf_counter()
-r = simulate_episodes(load_scenario("paper-linear", {"simulation.backend": "compiled"}), 64)
-print(t1 - t0, time.perf_counter() - t1)
+r = simulate_episodes(load_scenario("paper-linear", {"simulation.backend": "compiled"}), int(sys.argv[1]))
+print(time.perf_counter() - t0)
 """
 
 
@@ -86,13 +86,16 @@ def _timed(fn) -> float:
 
 
 def cold_start() -> tuple[tuple[float, float], tuple[float, float]]:
-    """Seconds of a fresh process's first compiled episode (the scalar kernel), then of its
-    first 64 (the lane kernel's first group): with an empty cache, then with it written."""
-    with tempfile.TemporaryDirectory() as cache:
-        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
-        runs = [tuple(float(x) for x in subprocess.run([sys.executable, "-c", COLD], env=env, capture_output=True,
-                                                       text=True, check=True).stdout.split()[-2:])
-                for _ in range(2)]
+    """Seconds of a fresh process's first run: one episode (the scalar kernel), and 100
+    episodes (the lane kernel alone: two groups, the second filled up), each with an empty
+    numba cache of its own (compile and write the cache), then with that cache written."""
+    runs = []
+    for batch in (1, 100):
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+            runs.append(tuple(float(subprocess.run([sys.executable, "-c", COLD, str(batch)], env=env,
+                                                   capture_output=True, text=True, check=True).stdout.split()[-1])
+                              for _ in range(2)))
     return runs[0], runs[1]
 
 
@@ -100,7 +103,7 @@ def run(batch: int = 10_000) -> str:
     compiled = load_scenario("paper-linear", {"simulation.backend": "compiled"})
     numpy = load_scenario("paper-linear", {"simulation.backend": "numpy"})
     steps, n = compiled.simulation.steps, compiled.agents.count
-    (compile_s, compile_lanes), (cached_s, cached_lanes) = cold_start()
+    (compile_s, cached_s), (compile_lanes, cached_lanes) = cold_start()
     simulate_episodes(compiled, 2, randomization=RAND)                    # load the kernel in this process
     rows = []
     agent_steps = batch * (steps + 1) * n
@@ -127,14 +130,15 @@ def run(batch: int = 10_000) -> str:
             f"--write`: paper-linear, {steps} steps of {n} agents, per-episode randomisation, online metrics only.\n\n"
             f"{text}\n\n"
             f"100 episodes, compiled, once loaded: {hundred:.3f} s (best of 5). Cold start of a fresh process "
-            f"(import, one episode: the scalar kernel): {compile_s:.1f} s with an empty numba cache (the compile), "
-            f"{cached_s:.1f} s with the cache written; then 64 episodes in the same process (the lane kernel's "
-            f"first group): {compile_lanes:.1f} s with the cache empty, {cached_lanes:.1f} s with it written. "
+            f"(import and the first run; each kind of run compiles one kernel): one episode (the scalar kernel) "
+            f"{compile_s:.1f} s with an empty numba cache (the compile), {cached_s:.1f} s with the cache written; "
+            f"100 episodes (the lane kernel) {compile_lanes:.1f} s with an empty cache, {cached_lanes:.1f} s "
+            f"with it written. "
             f"\"Kernel alone\" is `simulate_compiled` on a model built from the same randomised episodes: the "
             f"rest of `simulate_episodes` is drawing them (one generator per episode), building the model and "
             f"the result table. The compiled rows "
-            f"run whole groups of 64 episodes in the lane kernel and the rest (here 16) in the scalar kernel; "
-            f"\"lanes=False\" runs every episode in the scalar kernel.\n")
+            f"run groups of 64 episodes in the lane kernel, the last group (here 16 episodes) filled up with "
+            f"copies of episode 0; \"lanes=False\" runs every episode in the scalar kernel.\n")
 
 
 if __name__ == "__main__":

@@ -75,8 +75,9 @@ covered = st.fixed_dictionaries({
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(f=covered, seed=st.integers(0, 2**16), std=st.sampled_from([0.1, 0.4]))
 def test_lanes_equal_the_scalar_kernel_on_random_scenarios(f, seed, std):
-    """One group of lanes and three episodes after it (the scalar kernel's), every episode
-    from its own start, so that lanes take different branches at different steps."""
+    """One group of lanes and three episodes after it (a second group, filled up with copies
+    of episode 0), every episode from its own start, so that lanes take different branches at
+    different steps; against the scalar kernel, episode by episode."""
     scenario = build(f, duration=90.0)
     model = build_model(scenario, 1)
     ip, fp = C.pack(model)
@@ -235,21 +236,44 @@ def test_lanes_true_outside_the_lanes_is_an_error():
         simulate_compiled(model, initial_state(model), None, lanes=True)
 
 
-def test_auto_takes_the_lanes_for_whole_groups_only(monkeypatch):
-    calls = []
-    real = _lanes.run_lanes
+def test_auto_takes_the_lanes_for_a_batch_of_a_group_or_more_and_fills_its_last_group(monkeypatch):
+    """A batch of at least one group runs in the lane kernel alone (its last group filled up),
+    so it compiles one kernel; a smaller batch runs in the scalar kernel."""
+    calls, scalar = [], []
+    real, real_scalar = _lanes.run_lanes, K.run_episodes
 
     def counted(g0, g1, *args):
         calls.append(g1 - g0)
         return real(g0, g1, *args)
 
+    def counted_scalar(b0, b1, *args):
+        scalar.append(b1 - b0)
+        return real_scalar(b0, b1, *args)
+
     monkeypatch.setattr(_lanes, "run_lanes", counted)
+    monkeypatch.setattr(K, "run_episodes", counted_scalar)
     s = with_overrides(rf.load_scenario("paper-linear"), {"simulation.duration": 1.0})
-    for batch, groups in ((W - 1, []), (W, [1]), (2 * W + 1, [2])):
+    for batch, groups, alone in ((W - 1, [], [W - 1]), (W, [1], []), (2 * W + 1, [3], []), (3 * W - 1, [3], [])):
         calls.clear()
+        scalar.clear()
         model = build_model(s, batch)
-        simulate_compiled(model, initial_state(model), None, threads=1)
-        assert calls == groups, batch
+        table = simulate_compiled(model, initial_state(model), None, threads=1)
+        assert (calls, scalar) == (groups, alone), batch
+        assert len(table) == batch and all(len(v) == batch for v in table.rows.values())
+
+
+def test_the_filled_last_group_changes_no_episode():
+    """Episode b of a batch whose last group is filled up equals episode b run among whole
+    groups only: the fill (copies of episode 0) is dropped, and lanes do not share state."""
+    s = with_overrides(rf.load_scenario("paper-linear"), {"simulation.duration": 30.0})
+    positions, _ = starts(s, 2 * W, 8, 0.3)
+    whole, whole_traj = run(s, positions, lanes=True)
+    part, part_traj = run(s, positions[:W + 5], lanes=True)
+    assert np.array_equal(part_traj, whole_traj[:W + 5])
+    for name in (*part.rows, *part.arrays):
+        x = part.rows[name] if name in part.rows else part.arrays[name]
+        y = whole.rows[name] if name in whole.rows else whole.arrays[name]
+        assert np.array_equal(x, y[:W + 5], equal_nan=x.dtype.kind == "f"), name
 
 
 def test_contacts_at_the_first_frame_count_in_every_group():

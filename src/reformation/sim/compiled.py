@@ -27,9 +27,11 @@ the same order, from its own stream.
 Two kernels run it: :mod:`reformation.sim._kernel` one episode at a time (every feature
 above), and :mod:`reformation.sim._lanes` 64 episodes side by side in SIMD lanes, for the
 runs without a random draw and with ideal links, the single integrator and the sign laws or
-none (the paper's scenarios). Whole groups of 64 episodes go to the lanes, the rest to the
-scalar kernel; the lanes give the scalar kernel's results to the bit
-(``tests/sim/test_lanes.py``), so the split changes no number.
+none (the paper's scenarios). A batch of 64 episodes or more goes to the lanes alone, in
+groups of 64, the last one filled up with copies of episode 0 whose results are dropped (so
+that a batch compiles one kernel, not two); a smaller batch to the scalar kernel. The lanes
+give the scalar kernel's results to the bit (``tests/sim/test_lanes.py``), so the choice
+changes no number.
 
 Results agree with the NumPy engine to rounding (positions within 1e-12 m over whole runs,
 the same discrete metrics: ``tests/sim/test_compiled.py``); the two differ only in the order
@@ -181,10 +183,12 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
     streams (``.generators``). ``threads``: episodes split over this many threads (default:
     the CPUs this process may use). ``positions``, if given, an array ``(B, steps + 1, N, 2)``
     filled with the positions at every step (for tests: the NumPy engine's trajectory).
-    ``lanes``: run whole groups of :data:`reformation.sim._lanes.LANES` episodes in the lane
-    kernel (the scalar kernel's results, to the bit, faster), the rest in the scalar kernel;
-    default: where the lane kernel covers the run (:func:`reformation.sim._lanes.covers`) and
-    the batch holds a group. ``False`` runs the scalar kernel alone; ``True`` where the lane
+    ``lanes``: run the batch in groups of :data:`reformation.sim._lanes.LANES` episodes in
+    the lane kernel (the scalar kernel's results, to the bit, faster), the last group filled
+    up with copies of episode 0 whose results are dropped, so that such a batch compiles one
+    kernel, not two; default: where the lane kernel covers the run
+    (:func:`reformation.sim._lanes.covers`) and the batch holds a group (smaller batches run
+    in the scalar kernel). ``False`` runs the scalar kernel alone; ``True`` where the lane
     kernel does not cover the run is an error."""
     from reformation.sim import _kernel as K
     from reformation.sim import _lanes
@@ -210,9 +214,6 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
               np.ascontiguousarray(seg_len, float), np.ascontiguousarray(cum, float),
               np.asarray([o.collision_radius for o in s.obstacles], float).reshape(M),
               np.ascontiguousarray(state.positions, float), np.ascontiguousarray(headings, float))
-    out = (np.zeros((B, K.O_F_COUNT)), np.zeros((B, K.O_I_COUNT), np.int64),
-           np.zeros((B, N, K.A_F_COUNT)), np.zeros((B, N, K.A_I_COUNT), np.int64),
-           np.zeros((B, E, K.E_COUNT), np.int64), np.zeros((B, L, K.K_COUNT), np.int64))
     gens = getattr(rng, "generators", None)
     own = gens is not None and draws_random_numbers(model)        # each episode from its own stream
     one = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0)   # never drawn from if not own
@@ -234,10 +235,23 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
     if lanes and not covered:
         raise ValueError("lanes=True: the lane kernel covers ideal links, the single integrator, the sign laws or "
                          "none and no random draw during a run; this run is outside it")
-    grouped = W * (B // W) if (covered and lanes is not False) else 0     # episodes 0 .. grouped - 1 in lanes
+    grouped = W * -(-B // W) if (covered and lanes is not False and B >= W) else 0   # episodes run in lanes
+    if grouped > B:
+        # the last group filled up with copies of episode 0 (their rows are dropped at the end)
+        fill = np.concatenate([np.arange(B), np.zeros(grouped - B, np.int64)])
+        arrays = list(arrays)
+        for at in (*range(8, 16), len(arrays) - 2, len(arrays) - 1):            # the per-episode arrays
+            arrays[at] = np.ascontiguousarray(arrays[at][fill])
+    runs = max(B, grouped)                                          # episodes run, the fill included
+    out = (np.zeros((runs, K.O_F_COUNT)), np.zeros((runs, K.O_I_COUNT), np.int64),
+           np.zeros((runs, N, K.A_F_COUNT)), np.zeros((runs, N, K.A_I_COUNT), np.int64),
+           np.zeros((runs, E, K.E_COUNT), np.int64), np.zeros((runs, L, K.K_COUNT), np.int64))
+    caller_positions = positions
+    if positions is not None and runs > B:
+        positions = np.empty((runs,) + positions.shape[1:])
 
     def run(lo, hi):
-        """Episodes lo .. hi - 1: whole groups of lanes (lo a multiple of W), then one by one."""
+        """Episodes lo .. hi - 1: groups of lanes (lo a multiple of W), then one by one."""
         split = min(max(lo, grouped), hi)
         if split > lo:
             per, outs = sliced(lo, split)
@@ -256,7 +270,7 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
 
     threads = _threads(threads, B)
     if threads == 1 or (not own and isinstance(rng, np.random.Generator) and draws_random_numbers(model)):
-        run(0, B)
+        run(0, runs)
     else:
         # each kernel runs its first chunk in this thread: numba compiles (or loads) on the first
         # call, and compiling from two threads at once crashes; the rest is split over the threads
@@ -266,13 +280,17 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
             cuts = np.linspace(1, grouped // W, threads + 1).astype(int) * W
             chunks += [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
             lo = grouped
-        if lo < B:
+        if lo < runs:
             run(lo, lo + 1)
-            cuts = np.linspace(lo + 1, B, threads + 1).astype(int)
+            cuts = np.linspace(lo + 1, runs, threads + 1).astype(int)
             chunks += [(a, b) for a, b in zip(cuts[:-1], cuts[1:]) if b > a]
         if chunks:
             with ThreadPoolExecutor(threads) as pool:
                 list(pool.map(run, *zip(*chunks)))
+    if runs > B:
+        out = tuple(o[:B] for o in out)
+        if caller_positions is not None:
+            caller_positions[...] = positions[:B]
     return _table(model, metric_context(model, B), out, out[1][:, K.O_DEADLOCKED])
 
 
