@@ -85,7 +85,7 @@ def test_a_negative_zero_std_is_zero():
 @given(seed=st.one_of(st.integers(0, 2**32 - 1), st.integers(2**32, 2**70)),
        b=st.one_of(st.just(0), st.integers(0, 2**33), st.integers(2**64, 2**200)))
 def test_an_episodes_stream_is_default_rng_of_seed_and_index(seed, b):
-    """episode_stream passes the entropy as one integer where it can: the generator must be
+    """episode_stream passes the entropy as uint32 words where it can: the generator must be
     numpy.random.default_rng([seed, b]) itself, state and draws (b = 0 and b of more than one
     word included)."""
     from reformation.studies.episodes import episode_stream

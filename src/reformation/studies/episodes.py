@@ -93,15 +93,13 @@ def simulate_episodes(scenario: Scenario, episodes, *, seed: int | None = None,
 
 
 def episode_stream(seed: int, b: int) -> np.random.Generator:
-    """Episode ``b``'s own generator: ``numpy.random.default_rng([seed, b])``. Where ``seed``
-    fits in 32 bits the entropy is passed as the one integer ``seed + b 2**32``, whose uint32
-    words NumPy makes are the list's (``[seed, b]``, less a trailing zero word, which
-    ``SeedSequence`` mixes in as it mixes a missing one): the same generator, a third faster
-    to make than from a uint32 array and about half the time of the list (what 10,000
-    episodes pay before they run)."""
+    """Episode ``b``'s own generator: ``numpy.random.default_rng([seed, b])``. Where both fit
+    in 32 bits the entropy is passed as the uint32 words NumPy would make of the list (the
+    same generator, without the list's conversion: 0.18 s against 0.22 s for 10,000; one
+    integer ``seed + b 2**32``, the same words, took 0.19 s)."""
     seed, b = int(seed), int(b)
-    if 0 <= seed < 2**32 and b >= 0:
-        return np.random.default_rng(seed | (b << 32))
+    if 0 <= seed < 2**32 and 0 <= b < 2**32:
+        return np.random.default_rng(np.array([seed, b], np.uint32))
     return np.random.default_rng([seed, b])
 
 
