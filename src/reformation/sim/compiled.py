@@ -222,12 +222,15 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
     reference = np.ascontiguousarray(references(model, times), float)              # (T, N, 2)
     no_traj = np.zeros((0, steps + 1, N, 2))
 
+    # the per-episode arrays: origin, velocity, center, radius, omega, phase, start_time, speed;
+    # pos0, head0
+    per_episode = (*range(8, 16), len(arrays) - 2, len(arrays) - 1)
+
     def sliced(lo, hi):
         """The kernel's arguments for episodes lo .. hi - 1 as episodes 0 .. hi - lo - 1."""
         per = list(arrays)
-        for at in range(8, 16):                   # origin, velocity, center, radius, omega, phase, start_time, speed
+        for at in per_episode:
             per[at] = per[at][lo:hi]
-        per[-2], per[-1] = per[-2][lo:hi], per[-1][lo:hi]             # pos0, head0
         return per, [o[lo:hi] for o in out]
 
     W = _lanes.LANES
@@ -240,7 +243,7 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
         # the last group filled up with copies of episode 0 (their rows are dropped at the end)
         fill = np.concatenate([np.arange(B), np.zeros(grouped - B, np.int64)])
         arrays = list(arrays)
-        for at in (*range(8, 16), len(arrays) - 2, len(arrays) - 1):            # the per-episode arrays
+        for at in per_episode:
             arrays[at] = np.ascontiguousarray(arrays[at][fill])
     runs = max(B, grouped)                                          # episodes run, the fill included
     out = (np.zeros((runs, K.O_F_COUNT)), np.zeros((runs, K.O_I_COUNT), np.int64),
