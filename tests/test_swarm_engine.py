@@ -69,6 +69,46 @@ def test_swarm_engine_equals_the_tree_path(n, m, seed, extra):
     assert r["collisions"][0] > 0 and got.table.arrays["avoidance_active_steps"].sum() > 0      # not vacuous
 
 
+def test_stalled_agents_count_the_same_in_both_engines():
+    """deadlocked_agents (an agent farther than deadlock_distance from its reference that
+    gets no deadlock_progress closer for deadlock_time) on runs short enough to see it: a
+    stall of 0.5 s, 0.1 m away, 0.01 m of progress; the obstacles push some agents off."""
+    s = lattice_swarm(150, 30, seed=3, duration=3.0, obstacle_speed=(1.0, 3.0),
+                      extra={"metrics": {"deadlock_time": 0.5, "deadlock_distance": 0.1, "deadlock_progress": 0.01}})
+    got, ref = simulate(s, record=False), simulate(with_overrides(s, TREE), record=False)
+    assert got.engine == "swarm"
+    _same_tables(got.table, ref.table)
+    assert 0 < got.table.rows["deadlocked_agents"][0] < 150                                 # not vacuous
+
+
+def test_agent_contacts_and_link_breaks_count_the_same_in_both_engines():
+    """Agent-agent contacts that last (a collision radius of 2.05 m on a lattice of 2 m: every
+    lattice neighbour in contact from the start, each contact counted once at its onset) and
+    links that break and come back after settling (R_c = 2.95 m, just above the diagonals'
+    2.83 m, so the obstacles' pushes stretch some beyond it)."""
+    s = lattice_swarm(150, 30, seed=3, duration=3.0, obstacle_speed=(1.0, 3.0),
+                      extra={"agents": {"collision_radius": 2.05}, "topology": {"comm_range": 2.95}})
+    got, ref = simulate(s, record=False), simulate(with_overrides(s, TREE), record=False)
+    assert got.engine == "swarm"
+    _same_tables(got.table, ref.table)
+    a = got.table.arrays
+    assert got.table.rows["agent_collisions"][0] > 0                                         # not vacuous
+    assert a["link_events/arc_breaks"].sum() > 0 and a["link_events/arc_recoveries"].sum() > 0
+
+
+def test_the_rebuild_rules_moves_by_hand():
+    """displacement: the largest and second largest move, displacements: the largest move
+    against one reference and the two largest against another (the lists' rebuild rules), on
+    moves worked out by hand, one across the origin (-0.5 to 0.5: 1, where a + ref would be 0)."""
+    a = np.array([[1.0, 2.0], [0.5, -3.0], [4.0, 4.0], [0.5, 0.0]])
+    ref = np.array([[0.0, 0.0], [1.5, -3.0], [4.0, 1.0], [-0.5, 0.0]])      # moves sqrt(5), 1, 3, 1
+    assert K.displacement(a, ref) == (3.0, np.sqrt(5.0))
+    ref2 = a - [[0.0, 0.0], [0.0, 0.0], [0.0, 0.5], [-1.5, 2.0]]           # moves 0, 0, 0.5, 2.5
+    assert K.displacements(a, ref, ref2) == (3.0, 2.5, 0.5)
+    across = np.array([[0.5, 0.0], [0.0, 0.25]])
+    assert K.displacement(across, -across) == (1.0, 0.5)
+
+
 def test_swarm_engine_equals_the_dense_reference_and_a_batch():
     s = lattice_swarm(120, 20, seed=5, duration=3.0, obstacle_speed=(1.0, 3.0))
     got = simulate(s, record=False, batch=2)
