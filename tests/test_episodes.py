@@ -95,6 +95,44 @@ def test_an_episodes_stream_is_default_rng_of_seed_and_index(seed, b):
     assert np.array_equal(got.random(3), ref.random(3))
 
 
+@settings(max_examples=40, deadline=None)
+@given(seed=st.one_of(st.sampled_from([0, 1, 2**31, 2**32 - 1]), st.integers(0, 2**32 - 1), st.integers(2**32, 2**70)),
+       ids=st.lists(st.one_of(st.sampled_from([0, 1, 2**16, 2**31, 2**32 - 1]), st.integers(0, 2**32 - 1),
+                              st.integers(2**32, 2**40)), min_size=1, max_size=12))
+def test_a_batchs_streams_are_each_episodes_default_rng(seed, ids):
+    """episode_streams hashes the seed sequences of a whole batch at once (NumPy's
+    SeedSequence, written over columns): each generator must be default_rng([seed, b]) itself,
+    state and draws, for word-sized seeds and indices (the hashed path) and larger ones."""
+    from reformation.studies.episodes import episode_streams
+
+    gens = episode_streams(seed, ids)
+    assert len(gens) == len(ids)
+    for b, got in zip(ids, gens):
+        ref = np.random.default_rng([seed, b])
+        assert got.bit_generator.state == ref.bit_generator.state
+        assert np.array_equal(got.standard_normal(3), ref.standard_normal(3))
+
+
+def test_a_hashed_stream_spawns_pickles_and_reports_its_entropy_as_numpys():
+    """The hashed path's generators behave as default_rng([seed, b]) beyond their draws:
+    spawned children, the seed sequence's entropy and other state sizes, a pickle round trip."""
+    import pickle
+
+    from reformation.studies.episodes import episode_streams
+
+    got = episode_streams(11, [0, 2**32 - 1])
+    assert all(type(g.bit_generator.seed_seq).__name__ == "_Words" for g in got)   # the hashed path ran
+    for b, g in zip([0, 2**32 - 1], got):
+        ref = np.random.default_rng([11, b])
+        assert [c.bit_generator.state for c in g.spawn(2)] == [c.bit_generator.state for c in ref.spawn(2)]
+        assert list(g.bit_generator.seed_seq.entropy) == [11, b]
+        assert np.array_equal(g.bit_generator.seed_seq.generate_state(3), ref.bit_generator.seed_seq.generate_state(3))
+        g.random(2), ref.random(2)
+        again = pickle.loads(pickle.dumps(g))
+        assert again.bit_generator.state == ref.bit_generator.state
+        assert np.array_equal(again.random(3), ref.random(3))
+
+
 @pytest.mark.parametrize("std", [(0.2, 0.3, 0.05), (0.0, 0.1, 0.0)])
 def test_episode_starts_are_the_draws_one_call_at_a_time(std):
     """episode_starts draws each stream's numbers in one call; the reference here draws them

@@ -103,12 +103,96 @@ def episode_stream(seed: int, b: int) -> np.random.Generator:
     return np.random.default_rng([seed, b])
 
 
+# NumPy's SeedSequence (numpy/random/bit_generator.pyx), for an entropy of two uint32 words
+# and the default pool of four: its hash constants
+_INIT_A, _MULT_A, _INIT_B, _MULT_B = 0x43b0d7e5, 0x931e8875, 0x8b51f9dd, 0x58f38ded
+_MIX_L, _MIX_R, _MASK = 0xca01f9dd, 0x4973f715, 0xFFFFFFFF
+
+
+class _Words(np.random.bit_generator.ISpawnableSeedSequence):
+    """``SeedSequence([seed, b])`` as PCG64 sees it: the state words computed for it by
+    :func:`_pcg64_words`. Anything else (``spawn``, ``entropy``, other state sizes) goes to
+    the real ``SeedSequence``, made the first time it is needed."""
+
+    __slots__ = ("words", "seed", "b", "_full")
+
+    def __init__(self, words, seed, b):
+        self.words, self.seed, self.b, self._full = words, seed, b, None
+
+    def _sequence(self) -> np.random.SeedSequence:
+        if self._full is None:
+            self._full = np.random.SeedSequence([self.seed, self.b])
+        return self._full
+
+    def generate_state(self, n_words, dtype=np.uint32):
+        if n_words == 4 and np.dtype(dtype) == np.uint64:
+            return self.words.copy()
+        return self._sequence().generate_state(n_words, dtype)
+
+    def spawn(self, n_children):
+        return self._sequence().spawn(n_children)
+
+    def __getattr__(self, name):              # only for names that are not slots or methods
+        if name.startswith("_") or name in self.__slots__:
+            raise AttributeError(name)
+        return getattr(self._sequence(), name)
+
+
+def _pcg64_words(seed: int, ids: np.ndarray) -> np.ndarray:
+    """``SeedSequence([seed, b]).generate_state(4, np.uint64)`` for every ``b`` of ``ids``
+    (each below ``2**32``, as ``seed``), shape ``(B, 4)``: NumPy's hash, the same steps for
+    every episode, so each step is one operation on the column of all ``B`` (uint32
+    arithmetic wraps as the C code's does)."""
+    const = _INIT_A
+
+    def hashmix(value):
+        nonlocal const
+        value = value ^ np.uint32(const)
+        const = (const * _MULT_A) & _MASK
+        value = value * np.uint32(const)
+        return value ^ (value >> np.uint32(16))
+
+    def mix(x, y):
+        r = np.uint32(_MIX_L) * x - np.uint32(_MIX_R) * y
+        return r ^ (r >> np.uint32(16))
+
+    B = len(ids)
+    entropy = [np.full(B, seed, np.uint32), ids.astype(np.uint32)]
+    pool = [hashmix(entropy[i]) if i < 2 else hashmix(np.zeros(B, np.uint32)) for i in range(4)]
+    for src in range(4):
+        for dst in range(4):
+            if src != dst:
+                pool[dst] = mix(pool[dst], hashmix(pool[src]))
+    const = _INIT_B
+    state = np.empty((B, 8), np.uint32)
+    for i in range(8):
+        value = pool[i % 4] ^ np.uint32(const)
+        const = (const * _MULT_B) & _MASK
+        value = value * np.uint32(const)
+        state[:, i] = value ^ (value >> np.uint32(16))
+    return state.astype("<u4").view("<u8").astype(np.uint64)
+
+
+def episode_streams(seed: int, ids) -> list[np.random.Generator]:
+    """:func:`episode_stream` of every episode of ``ids``, the same generators (state and
+    draws; ``tests/test_episodes.py``). Where ``seed`` and every ``b`` fit in 32 bits the
+    seed sequences' hash runs once over all of them and each PCG64 takes its words as they
+    are (``numpy.random.SeedSequence`` hashes one episode in about 15 us, most of a
+    generator's 19 us); otherwise one :func:`episode_stream` each."""
+    ids = [int(b) for b in ids]
+    seed = int(seed)
+    if not ids or not (0 <= seed < 2**32 and 0 <= min(ids) and max(ids) < 2**32):
+        return [episode_stream(seed, b) for b in ids]
+    words = _pcg64_words(seed, np.array(ids, np.int64))
+    return [np.random.Generator(np.random.PCG64(_Words(w, seed, b))) for w, b in zip(words, ids)]
+
+
 def episode_starts(scenario: Scenario, ids, seed: int, randomization: Randomization = Randomization()):
     """The per-episode generators of episodes ``ids`` (``default_rng([seed, b])``), their
     randomized starting positions ``(B, N, 2)`` and obstacle specs (what
     :func:`simulate_episodes` passes to :func:`~reformation.sim.simulate`), each episode's
     perturbations drawn first from its own stream."""
-    gens = [episode_stream(seed, b) for b in ids]
+    gens = episode_streams(seed, ids)
     N, M = scenario.agents.count, len(scenario.obstacles)
     base = np.asarray(scenario.agents.positions, float)
     # each stream's draws in one call: the positions (N, 2), then per obstacle its position

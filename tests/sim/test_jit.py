@@ -1,0 +1,34 @@
+"""The compiled engine's numba pipeline (reformation.sim._jit): numba's own, less five passes."""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from numba.core import typed_passes, untyped_passes
+
+from reformation.sim._jit import UNNEEDED, LeanPipeline
+
+
+def _passes_run(dispatcher) -> set[str]:
+    times = dispatcher.overloads[dispatcher.signatures[0]].metadata["pipeline_times"]
+    return {key.split("_", 1)[1] for stage in times.values() for key in stage}
+
+
+def test_the_lean_pipeline_runs_numbas_passes_less_the_five():
+    """Every name in UNNEEDED is a pass of this numba (a rename would leave it in, silently
+    slower), and a function compiled with LeanPipeline runs every pass of numba's default
+    pipeline except those, with the same result."""
+    classes = {getattr(untyped_passes, name, None) or getattr(typed_passes, name) for name in UNNEEDED}
+    assert len(classes) == 5
+
+    def total(a):
+        s = 0.0
+        for x in a:
+            s += x
+        return s
+
+    lean, full = njit(pipeline_class=LeanPipeline)(total), njit(total)
+    a = np.arange(4.0)
+    assert lean(a) == full(a) == 6.0
+    assert _passes_run(full) - _passes_run(lean) == {c._name for c in classes}
+    assert _passes_run(lean) <= _passes_run(full)
