@@ -9,9 +9,11 @@ from numba import njit
 
 from reformation.sim._kernel import deadlock_step
 
-# numba's disk cache sees this file's text only: the line below changes with _kernel.py's source
-# (tests/test_kernel_cache.py), so that a change there recompiles this module's kernels.
-# numba cache: compiled with reformation.sim._kernel sha256 afa65c54249e88a9
+# numba's disk cache sees this file's text only: the lines below change with the sources of
+# _jit.py and _kernel.py (tests/test_kernel_cache.py), so that a change there recompiles this
+# module's kernels.
+# numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
+# numba cache: compiled with reformation.sim._kernel sha256 6adc16edad7bdc86
 
 
 @njit(cache=True, nogil=True, error_model='numpy')

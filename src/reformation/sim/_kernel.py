@@ -18,6 +18,12 @@ import numpy as np
 from numba import njit, types
 from numba.extending import intrinsic
 
+from reformation.sim._jit import LeanPipeline
+
+# numba's disk cache sees this file's text only: the line below changes with _jit.py's source
+# (tests/test_kernel_cache.py), so that a change there recompiles this module's kernels.
+# numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
+
 # --- packed parameters ------------------------------------------------------------------
 
 (I_N, I_M, I_E, I_L, I_STEPS, I_LEADER, I_FEEDFORWARD, I_DWELL, I_SAMPLE_EVERY, I_ORACLE, I_LOSS_MODEL,
@@ -45,7 +51,7 @@ E_BREAKS, E_RECOVERIES, E_COUNT = range(3)
 K_BREAKS, K_TRANSIENT, K_DOWN_END, K_COUNT = range(4)
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def _sgn0(x):
     return 1.0 if x >= 0 else -1.0
 
@@ -64,20 +70,20 @@ def _root(typingctx, x):
     return sig, codegen
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def _max(a, b):
     """``max(a, b)`` as numba computes it (``b if b > a else a``), which numba lowers through a
     call that LLVM does not inline before it vectorises."""
     return b if b > a else a
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def _min(a, b):
     """``min(a, b)`` as numba computes it (``b if b < a else a``)."""
     return b if b < a else a
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def push_select(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor):
     """Eqs. (4)-(8) of one agent-obstacle pair (:func:`reformation.avoidance.sign_laws.sign_push`):
     ``P`` the obstacle relative to the agent, ``V`` the relative velocity; the push ``(x, y)``,
@@ -100,13 +106,13 @@ def push_select(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_fac
     return (ex if gate else 0.0), (ey if gate else 0.0)
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def sign_push(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor):
     """Eqs. (4)-(8) of one agent-obstacle pair (:func:`push_select`)."""
     return push_select(Px, Py, Vx, Vy, gain, prot, q, approach_gate, avoiding, axis_factor)
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def _pairwise_sum(a, lo, n):
     """NumPy's pairwise summation of ``a[lo:lo + n]`` (``pairwise_sum`` in its loops), for
     ``n <= 128``."""
@@ -139,14 +145,14 @@ def _pairwise_sum(a, lo, n):
     raise ValueError("pairwise sums of more than 128 terms are not compiled")
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def numpy_sum(a):
     """``a.sum()`` of a 1-D float array (at most 128 terms) as NumPy's add.reduce computes it:
     its pairwise summation from ``0.0``."""
     return _pairwise_sum(a, 0, a.shape[0])
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def _tracks(b, k0, k1, dt, kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg,
             seg_len, cum, pos, vel):
     """The obstacles' exact positions and velocities (``reformation.core.tracks.evaluate``) at
@@ -213,7 +219,7 @@ TRACK_BLOCK = 256
 _LOW, _HIGH = 1.0 - 1e-14, 1.0 + 1e-14
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def _sqrt_le(d2, r, r2):
     """``sqrt(d2) <= r`` exactly as computed with the square root (``r2 = r * r``), taking the
     root only within rounding of the boundary."""
@@ -224,7 +230,7 @@ def _sqrt_le(d2, r, r2):
     return math.sqrt(d2) <= r
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def _sqrt_lt(d2, r, r2):
     """``sqrt(d2) < r`` exactly as computed with the square root (see :func:`_sqrt_le`)."""
     if d2 < r2 * _LOW:
@@ -234,7 +240,7 @@ def _sqrt_lt(d2, r, r2):
     return math.sqrt(d2) < r
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def _sqrt_gt(d2, r, r2):
     """``sqrt(d2) > r`` exactly as computed with the square root (see :func:`_sqrt_le`); false
     for a NaN ``d2``, as the comparison is."""
@@ -245,7 +251,7 @@ def _sqrt_gt(d2, r, r2):
     return math.sqrt(d2) > r
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def deadlock_step(k, x, y, rx, ry, distance, distance2, progress, window, peak, since, px, py):
     """One frame ``k`` of the rule of :mod:`reformation.metrics.deadlock` for one agent at
     ``(x, y)``, its reference at ``(rx, ry)``: from its stall (``peak``, NaN for none; ``since``;
@@ -265,7 +271,7 @@ def deadlock_step(k, x, y, rx, ry, distance, distance2, progress, window, peak, 
     return peak, since, px, py, k - since >= window
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def arc_index(arcs, N):
     """For arcs ``(receiver, sender)`` sorted by receiver: the agent pair of each arc (its
     index among the pairs ``i < j`` in order, where the squared distances are kept) and the
@@ -283,7 +289,7 @@ def arc_index(arcs, N):
     return arc_pair, first_arc
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def _wrap_angle(a):
     """``reformation.dynamics.base.wrap_angle`` of one angle."""
     if a > -math.pi and a <= math.pi:
@@ -294,7 +300,7 @@ def _wrap_angle(a):
     return out
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def _sinc_half(phi):
     """``np.sinc((0.5 phi) / pi)`` as NumPy computes it."""
     y = math.pi * ((0.5 * phi) / math.pi)
@@ -303,7 +309,7 @@ def _sinc_half(phi):
     return math.sin(y) / y
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, stop_tx, ref_pos, ref_vel,
                  kind, origin, tvel, center, radius, omega, phase, t0, speed, vertices, loop, seg, seg_len, cum,
                  obstacle_radius, pos0, head0, reference, out_f, out_i, out_agent_f, out_agent_i, out_arc, out_link,

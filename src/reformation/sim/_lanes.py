@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
+from reformation.sim._jit import LeanPipeline
 from reformation.sim._kernel import (
     DYN_SINGLE, E_BREAKS, E_RECOVERIES, F_AGENT_RADIUS, F_DEADLOCK_DISTANCE, F_DEADLOCK_PROGRESS, F_DT, F_ETA,
     F_GAIN, F_HYST, F_METRIC_PROT, F_PROT, F_Q, F_R, F_RC, F_RESTORE_TOL, F_SETTLE_TOL, F_TRACKING, I_APPROACH_GATE,
@@ -31,7 +32,8 @@ from reformation.sim._kernel import (
     _max, _min, _pairwise_sum, _root, _sqrt_gt, _sqrt_le, _sqrt_lt, _tracks, arc_index, numpy_sum, push_select,
 )
 
-# numba cache: compiled with reformation.sim._kernel sha256 afa65c54249e88a9
+# numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
+# numba cache: compiled with reformation.sim._kernel sha256 6adc16edad7bdc86
 
 #: Episodes side by side. LLVM vectorises a loop of 64 (four AVX2 registers of 4 doubles per
 #: operation, 16 times); a loop of 8 it unrolls into scalar code instead.
@@ -46,7 +48,7 @@ def covers(ip, noise: float, missed: float) -> bool:
     return bool(ip[I_IDEAL] == 1 and ip[I_DYNAMICS] == DYN_SINGLE and ip[I_LAW] != LAW_APF and not estimate_draws)
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def _row_within(a, row, r, r2, strict, out):
     """``out[l] = sqrt(a[row, l]) <= r`` (``< r`` if ``strict``) for every lane (``r2 = r * r``):
     the squared comparison in every lane, then the root in the lanes within rounding of the
@@ -62,19 +64,19 @@ def _row_within(a, row, r, r2, strict, out):
             out[l] = _sqrt_lt(a[row, l], r, r2) if strict else _sqrt_le(a[row, l], r, r2)
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def _row_le(a, row, r, r2, out):
     """``out[l] = sqrt(a[row, l]) <= r`` for every lane (:func:`_row_within`)."""
     _row_within(a, row, r, r2, False, out)
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def _row_lt(a, row, r, r2, out):
     """``out[l] = sqrt(a[row, l]) < r`` for every lane (:func:`_row_within`)."""
     _row_within(a, row, r, r2, True, out)
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def _row_gt(a, row, r, r2, out):
     """``out[l] = sqrt(a[row, l]) > r`` for every lane (see :func:`_row_within`); false for NaN.
     Returns whether any lane is."""
@@ -93,7 +95,7 @@ def _row_gt(a, row, r, r2, out):
     return some
 
 
-@njit(cache=True, nogil=True, error_model='numpy', inline='always')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def _perceived(oracle, l, i, m, kk, t, ox, oy, ovx, ovy, s_px, s_py, s_vx, s_vy, s_time):
     """Obstacle ``m`` as agent ``i`` of lane ``l`` perceives it: its place and velocity
     (oracle: the true ones; estimate: the last sample carried forward at its estimated
@@ -105,7 +107,7 @@ def _perceived(oracle, l, i, m, kk, t, ox, oy, ovx, ovy, s_px, s_py, s_vx, s_vy,
     return s_px[i, m, l] + vx * ago, s_py[i, m, l] + vy * ago, vx, vy
 
 
-@njit(cache=True, nogil=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, ref_vel, kind, origin, tvel, center,
               radius, omega, phase, t0, speed, vertices, loop, seg, seg_len, cum, obstacle_radius, pos0, reference,
               out_f, out_i, out_agent_f, out_agent_i, out_arc, out_link, traj):

@@ -31,9 +31,11 @@ from numba import njit, prange
 
 from reformation.sim._kernel import _sqrt_le, _sqrt_lt, sign_push
 
-# numba's disk cache sees this file's text only: the line below changes with _kernel.py's source
-# (tests/test_kernel_cache.py), so that a change there recompiles this module's kernels.
-# numba cache: compiled with reformation.sim._kernel sha256 afa65c54249e88a9
+# numba's disk cache sees this file's text only: the lines below change with the sources of
+# _jit.py and _kernel.py (tests/test_kernel_cache.py), so that a change there recompiles this
+# module's kernels.
+# numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
+# numba cache: compiled with reformation.sim._kernel sha256 6adc16edad7bdc86
 
 _INF = np.inf
 _FAR = -(1 << 40)          # the cell index of a coordinate no grid can reach
