@@ -13,7 +13,7 @@ from reformation.sim._kernel import deadlock_step
 # _jit.py and _kernel.py (tests/test_kernel_cache.py), so that a change there recompiles this
 # module's kernels.
 # numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
-# numba cache: compiled with reformation.sim._kernel sha256 6adc16edad7bdc86
+# numba cache: compiled with reformation.sim._kernel sha256 056f876d86c9b92c
 
 
 @njit(cache=True, nogil=True, error_model='numpy')

@@ -148,8 +148,9 @@ def _pairwise_sum(a, lo, n):
 @njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
 def numpy_sum(a):
     """``a.sum()`` of a 1-D float array (at most 128 terms) as NumPy's add.reduce computes it:
-    its pairwise summation from ``0.0``."""
-    return _pairwise_sum(a, 0, a.shape[0])
+    its pairwise summation from ``0.0``. (``np.int64(0)``, not ``0``: numba would compile
+    ``_pairwise_sum`` a second time for the literal.)"""
+    return _pairwise_sum(a, np.int64(0), a.shape[0])
 
 
 @njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)

@@ -33,7 +33,7 @@ from reformation.sim._kernel import (
 )
 
 # numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
-# numba cache: compiled with reformation.sim._kernel sha256 6adc16edad7bdc86
+# numba cache: compiled with reformation.sim._kernel sha256 056f876d86c9b92c
 
 #: Episodes side by side. LLVM vectorises a loop of 64 (four AVX2 registers of 4 doubles per
 #: operation, 16 times); a loop of 8 it unrolls into scalar code instead.

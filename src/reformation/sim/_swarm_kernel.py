@@ -35,7 +35,7 @@ from reformation.sim._kernel import _sqrt_le, _sqrt_lt, sign_push
 # _jit.py and _kernel.py (tests/test_kernel_cache.py), so that a change there recompiles this
 # module's kernels.
 # numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
-# numba cache: compiled with reformation.sim._kernel sha256 6adc16edad7bdc86
+# numba cache: compiled with reformation.sim._kernel sha256 056f876d86c9b92c
 
 _INF = np.inf
 _FAR = -(1 << 40)          # the cell index of a coordinate no grid can reach
