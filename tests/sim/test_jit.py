@@ -32,3 +32,20 @@ def test_the_lean_pipeline_runs_numbas_passes_less_the_five():
     assert lean(a) == full(a) == 6.0
     assert _passes_run(full) - _passes_run(lean) == {c._name for c in classes}
     assert _passes_run(lean) <= _passes_run(full)
+
+
+def test_every_kernel_of_the_compiled_engine_compiles_with_it():
+    """The scalar kernel, the lane kernel and every helper of theirs use LeanPipeline (one
+    left on numba's default would compile, only slower: no other test would notice)."""
+    from numba.core.registry import CPUDispatcher
+
+    from reformation.sim import _kernel, _lanes
+
+    found = {}
+    for module in (_kernel, _lanes):
+        for name, obj in vars(module).items():
+            if isinstance(obj, CPUDispatcher) and obj.py_func.__module__ == module.__name__:
+                found[f"{module.__name__}.{name}"] = obj._compiler.pipeline_class
+    assert {"reformation.sim._kernel.run_episodes", "reformation.sim._lanes.run_lanes",
+            "reformation.sim._kernel.push_select"} <= set(found)
+    assert {name for name, pipeline in found.items() if pipeline is not LeanPipeline} == set()
