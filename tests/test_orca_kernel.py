@@ -183,16 +183,18 @@ def test_neighbors_match_the_dense_path():
             np.testing.assert_array_equal(np.where(dense[1], dense[0], -1), np.where(grid[1], grid[0], -1))
 
 
-@pytest.mark.parametrize(("x0", "di", "dj"), [(0.0, 2e-10, 1e-10), (1e4, 5e-9, 2e-9)])
-def test_a_neighbour_just_inside_the_range_across_a_cell_edge(x0, di, dj):
+@pytest.mark.parametrize(("x0", "y0", "di", "dj"), [(0.0, 0.0, 2e-10, 1e-10), (1e4, 0.0, 5e-9, 2e-9),
+                                                    (0.0, 1e4, 5e-9, 2e-9)])
+def test_a_neighbour_just_inside_the_range_across_a_cell_edge(x0, y0, di, dj):
     """The grid skips a cell only where even the cell widened by its rounding margin lies
     beyond the neighbour distance (1 here). Agent 2 is ``1 + dj - di`` (just under 1) from
     agent 1, so a neighbour (the dense path compares the squared distance with 1); its cell's
     near edge lies at exactly 1 from agent 0 (cells of side 1/4 from ``x0``), ``1 - di`` from
-    agent 1. The margin is ``1e-9 h + 1e-12 (|x0| + extent)``: about 2.5e-10 at the origin,
-    1e-8 at 10 km, where the second term dominates. A cell narrowed by it instead of widened
-    puts the edge beyond 1 and loses the pair."""
-    pos = np.array([[[x0, 0.0], [x0 + di, 0.0], [x0 + 1.0 + dj, 0.0]]])
+    agent 1. The margin is ``1e-9 h + 1e-12 (|x0| + |y0| + extent)``: about 2.5e-10 at the
+    origin, 1e-8 at 10 km in x or in y, where the second term dominates. A cell narrowed by
+    it instead of widened (either term's sign flipped, or ``|x0| - |y0|``) puts the edge beyond
+    1 and loses the pair."""
+    pos = np.array([[[x0, y0], [x0 + di, y0], [x0 + 1.0 + dj, y0]]])
     dense = neighbors(pos, neighbor_distance=1.0, max_neighbors=4, method="dense")
     grid = kernel_neighbors(pos, 1.0, 4)
     assert dense[1][0, 1].sum() == 2                # hand-checked: agent 1 sees agents 0 and 2
