@@ -143,12 +143,12 @@ def _pcg64_words(seed: int, ids: np.ndarray) -> np.ndarray:
     (each below ``2**32``, as ``seed``), shape ``(B, 4)``: NumPy's hash, the same steps for
     every episode, so each step is one operation on the column of all ``B`` (uint32
     arithmetic wraps as the C code's does)."""
-    const = _INIT_A
+    const, mult = _INIT_A, _MULT_A
 
-    def hashmix(value):
+    def hashmix(value):                   # one step of the hash: mixing in, then the output
         nonlocal const
         value = value ^ np.uint32(const)
-        const = (const * _MULT_A) & _MASK
+        const = (const * mult) & _MASK
         value = value * np.uint32(const)
         return value ^ (value >> np.uint32(16))
 
@@ -163,13 +163,8 @@ def _pcg64_words(seed: int, ids: np.ndarray) -> np.ndarray:
         for dst in range(4):
             if src != dst:
                 pool[dst] = mix(pool[dst], hashmix(pool[src]))
-    const = _INIT_B
-    state = np.empty((B, 8), np.uint32)
-    for i in range(8):
-        value = pool[i % 4] ^ np.uint32(const)
-        const = (const * _MULT_B) & _MASK
-        value = value * np.uint32(const)
-        state[:, i] = value ^ (value >> np.uint32(16))
+    const, mult = _INIT_B, _MULT_B        # generate_state: the same step, its own constants
+    state = np.stack([hashmix(pool[i % 4]) for i in range(8)], axis=1)
     return state.astype("<u4").view("<u8").astype(np.uint64)
 
 
