@@ -1,4 +1,5 @@
-"""The compiled engine's numba pipeline (reformation.sim._jit): numba's own, less five passes."""
+"""The compiled engine's numba pipeline (reformation.sim._jit): numba's own, less four passes and
+two of its three branch prunings."""
 
 from __future__ import annotations
 
@@ -6,20 +7,22 @@ import numpy as np
 from numba import njit
 from numba.core import typed_passes, untyped_passes
 
-from reformation.sim._jit import UNNEEDED, LeanPipeline
+from reformation.sim._jit import ONCE, UNNEEDED, LeanPipeline
 
 
-def _passes_run(dispatcher) -> set[str]:
+def _passes_run(dispatcher) -> list[str]:
     times = dispatcher.overloads[dispatcher.signatures[0]].metadata["pipeline_times"]
-    return {key.split("_", 1)[1] for stage in times.values() for key in stage}
+    return [key.split("_", 1)[1] for stage in times.values() for key in stage]
 
 
-def test_the_lean_pipeline_runs_numbas_passes_less_the_five():
-    """Every name in UNNEEDED is a pass of this numba (a rename would leave it in, silently
-    slower), and a function compiled with LeanPipeline runs every pass of numba's default
-    pipeline except those, with the same result."""
+def test_the_lean_pipeline_runs_numbas_passes_less_the_four_and_prunes_once():
+    """Every name in UNNEEDED and ONCE is a pass of this numba (a rename would leave it in,
+    silently slower), and a function compiled with LeanPipeline runs every pass of numba's
+    default pipeline except those, branch pruning once where numba runs it three times, with
+    the same result."""
     classes = {getattr(untyped_passes, name, None) or getattr(typed_passes, name) for name in UNNEEDED}
-    assert len(classes) == 5
+    assert len(classes) == 4
+    prune = getattr(untyped_passes, ONCE)
 
     def total(a):
         s = 0.0
@@ -30,8 +33,27 @@ def test_the_lean_pipeline_runs_numbas_passes_less_the_five():
     lean, full = njit(pipeline_class=LeanPipeline)(total), njit(total)
     a = np.arange(4.0)
     assert lean(a) == full(a) == 6.0
-    assert _passes_run(full) - _passes_run(lean) == {c._name for c in classes}
-    assert _passes_run(lean) <= _passes_run(full)
+    lean_passes, full_passes = _passes_run(lean), _passes_run(full)
+    assert full_passes.count(prune._name) == 3
+    left_out = {c._name for c in classes}
+    first = full_passes.index(prune._name)
+    expected = [p for at, p in enumerate(full_passes) if p not in left_out and (p != prune._name or at == first)]
+    assert lean_passes == expected
+
+
+def test_the_lean_pipeline_prunes_a_branch_on_an_argument_that_is_none():
+    """A branch on ``x is None`` with ``x`` None is gone before typing (the scalar kernel's
+    plain variant relies on it): the dead branch reads an attribute None does not have, and
+    would not type."""
+
+    def draw(gen, x):
+        if gen is None:
+            return x
+        return x + gen.random()
+
+    lean = njit(pipeline_class=LeanPipeline)(draw)
+    assert lean(None, 2.0) == 2.0
+    assert lean(np.random.default_rng(0), 2.0) == 2.0 + np.random.default_rng(0).random()
 
 
 def test_every_kernel_of_the_compiled_engine_compiles_with_it():

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -290,3 +291,66 @@ def test_contacts_at_the_first_frame_count_in_every_group():
     n, steps = s.agents.count, s.simulation.steps
     assert (table.rows["collisions"] == n).all()
     assert np.allclose(table.rows["collision_time"], steps * s.simulation.dt)
+
+
+# --- the scalar kernel's plain variant (gen None: compiled without what the lanes lack) --------
+
+def _after_pruning(gen_type):
+    """What numba's branch pruning (the pass :class:`reformation.sim._jit.LeanPipeline` keeps)
+    leaves of the scalar kernel for a generator of type ``gen_type``: the names assigned, and
+    the attributes read from ``gen``."""
+    from numba.core import ir
+    from numba.core.analysis import dead_branch_prune
+    from numba.core.compiler import run_frontend
+
+    func_ir = run_frontend(K.run_episodes.py_func)
+    args = [numba.typeof(1)] * 2 + [gen_type] + [numba.typeof(np.zeros(1))] * (K.run_episodes.py_func.__code__.co_argcount - 3)
+    dead_branch_prune(func_ir, args)
+    assigns = [st for blk in func_ir.blocks.values() for st in blk.find_insts(ir.Assign)]
+    drawn = {st.value.attr for st in assigns
+             if isinstance(st.value, ir.Expr) and st.value.op == "getattr" and st.value.value.name == "gen"}
+    return {st.target.name for st in assigns}, drawn
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(f=covered, seed=st.integers(0, 2**16), std=st.sampled_from([0.1, 0.4]))
+def test_the_plain_scalar_kernel_equals_the_full_one_on_what_the_lanes_cover(f, seed, std):
+    """A run the lane kernel covers goes to the scalar kernel with gen None (numba compiles
+    it without the loss, noise, unicycle and apf code); the same run with a generator (the
+    scalar kernel with every feature) gives the same positions and metrics to the bit."""
+    scenario = build(f, duration=60.0)
+    positions, _ = starts(scenario, 3, seed, std)
+    plain, plain_traj = run(scenario, positions, lanes=False)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_lanes, "covers", lambda *args: False)
+        full, full_traj = run(scenario, positions, lanes=False)
+    assert np.array_equal(plain_traj, full_traj)
+    assert_identical(plain, full)
+
+
+def test_the_plain_variant_is_compiled_without_the_code_of_the_others():
+    """numba's branch pruning takes the generator's draws, the unicycle, the apf push and the
+    lossy links out of the kernel for gen None before typing: none of their names is left, as
+    they are for a generator (a branch left in would be typed and compiled, only slower; one
+    that draws would not type at all)."""
+    names, drawn = _after_pruning(numba.types.none)
+    full_names, full_drawn = _after_pruning(numba.typeof(np.random.default_rng(0)))
+    only_full = {"across", "phi", "half", "rho", "excess", "nrm", "slot", "was_lost", "seen"}   # unicycle, apf, loss, noise
+    assert only_full <= full_names
+    assert not only_full & names
+    assert full_drawn == {"random", "normal"} and not drawn
+    assert names < full_names
+
+
+@pytest.mark.parametrize("override", [{"avoidance.law": "apf"}, {"agents.dynamics": "unicycle"},
+                                      {"faults.delay_steps": 2}, {"sensing.noise_std": 0.05}])
+def test_the_plain_variant_refuses_a_run_outside_it(override):
+    """gen None with a feature the plain variant lacks is an error in the kernel, not a run
+    without it (here covers is made to answer yes for such a run)."""
+    s = with_overrides(rf.load_scenario("paper-linear"), {"simulation.duration": 2.0, **override})
+    model = build_model(s, 1)
+    state = initial_state(model, np.asarray(s.agents.positions, float)[None])
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_lanes, "covers", lambda *args: True)
+        with pytest.raises(ValueError, match="gen is None only for a run without draws"):
+            simulate_compiled(model, state, np.random.default_rng(0), threads=1, lanes=False)

@@ -1,15 +1,19 @@
 """numba's nopython pipeline without the passes the compiled engine's kernels do not need.
 
 The kernels (:mod:`reformation.sim._kernel`, :mod:`reformation.sim._lanes`) are loops over
-arrays and scalars: no closures, comprehensions or array expressions, no branch on a
-constant. Five of numba's passes look for those and find nothing, yet they walk the whole
-function (dead-branch pruning three times). Without them a fresh process's first run with an empty
-cache took 15.5-15.6 s instead of 17.8-19.5 s (one episode: the scalar kernel) and 20.5-20.9 s
-instead of 22.7-24.1 s (100 episodes: the lane kernel), old and new alternated
+arrays and scalars: no closures, comprehensions or array expressions. Four of numba's passes
+look for those and find nothing, yet they walk the whole function, and numba prunes branches
+on constants three times where once does it. Without them a fresh process's first run with an
+empty cache took 15.5-15.6 s instead of 17.8-19.5 s (one episode: the scalar kernel) and
+20.5-20.9 s instead of 22.7-24.1 s (100 episodes: the lane kernel), old and new alternated
 (``docs/performance.md``). The kernels run as fast, and ``tests/sim`` holds them to the NumPy
-engine and to each other to the bit. A pass this module does not find by name (another
-numba) is simply not removed; ``ReconstructSSA`` stays (without it numba types a name once
-for the whole function, and the kernels reuse names for an index and a weight).
+engine and to each other to the bit.
+
+The one pruning kept (numba's first, before inlining and SSA) is what lets the scalar kernel
+compile without the code a run does not use: its branches on ``gen is None`` are decided
+there (:func:`reformation.sim._kernel.run_episodes`). A pass this module does not find by name
+(another numba) is simply not removed; ``ReconstructSSA`` stays (without it numba types a name
+once for the whole function, and the kernels reuse names for an index and a weight).
 """
 
 from __future__ import annotations
@@ -19,18 +23,25 @@ from numba.core.compiler import CompilerBase, DefaultPassBuilder
 #: The passes left out: closures and comprehensions inlined (``InlineClosureLikes``), the
 #: rewrites before and after type inference (``RewriteSemanticConstants``, ``GenericRewrites``,
 #: ``NopythonRewrites``: constant folding of ``len`` of tuples, static ``getitem`` of constant
-#: indices into tuples, array expressions), and branches on constants pruned
-#: (``DeadBranchPrune``, three times).
-UNNEEDED = frozenset({"InlineClosureLikes", "RewriteSemanticConstants", "DeadBranchPrune", "GenericRewrites",
-                      "NopythonRewrites"})
+#: indices into tuples, array expressions).
+UNNEEDED = frozenset({"InlineClosureLikes", "RewriteSemanticConstants", "GenericRewrites", "NopythonRewrites"})
+#: Run once, where numba first runs it, not three times.
+ONCE = "DeadBranchPrune"
 
 
 class LeanPipeline(CompilerBase):
-    """numba's nopython pipeline less the passes in :data:`UNNEEDED` (``@njit(...,
-    pipeline_class=LeanPipeline)``; cached on disk as any other)."""
+    """numba's nopython pipeline less the passes in :data:`UNNEEDED` and the repeats of
+    :data:`ONCE` (``@njit(..., pipeline_class=LeanPipeline)``; cached on disk as any other)."""
 
     def define_pipelines(self):
         pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
-        pm.passes = [(p, what) for p, what in pm.passes if p.__name__ not in UNNEEDED]
+        kept, seen = [], set()
+        for p, what in pm.passes:
+            name = p.__name__
+            if name in UNNEEDED or (name == ONCE and name in seen):
+                continue
+            seen.add(name)
+            kept.append((p, what))
+        pm.passes = kept
         pm.finalize()
         return [pm]

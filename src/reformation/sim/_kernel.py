@@ -22,7 +22,7 @@ from reformation.sim._jit import LeanPipeline
 
 # numba's disk cache sees this file's text only: the line below changes with _jit.py's source
 # (tests/test_kernel_cache.py), so that a change there recompiles this module's kernels.
-# numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
+# numba cache: compiled with reformation.sim._jit sha256 250e672ade43ad10
 
 # --- packed parameters ------------------------------------------------------------------
 
@@ -324,8 +324,15 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     Each quantity is computed once per step where several stages use it (the squared distances
     of agent pairs serve the links and the separation metric, those of agents and obstacles the
     sensing and the proximity metrics), and the link metrics are recounted only at a step where
-    some arc changed; the arithmetic of each value is the NumPy engine's."""
+    some arc changed; the arithmetic of each value is the NumPy engine's.
+
+    ``gen`` is ``None`` for a run in the lane kernel's set
+    (:func:`reformation.sim._lanes.covers`): no draw, ideal links, the single integrator and a
+    law other than ``apf``. numba then compiles this function without the code of the others
+    (its branches on ``plain`` are pruned before typing: :mod:`reformation.sim._jit`), about a
+    third less to compile; given anything else, it raises."""
     keep = traj.shape[0] > 0
+    plain = gen is None
     N, M, E, L = ip[I_N], ip[I_M], ip[I_E], ip[I_L]
     steps, leader = ip[I_STEPS], ip[I_LEADER]
     dt, gain, Rc, R = fp[F_DT], fp[F_GAIN], fp[F_RC], fp[F_R]
@@ -354,6 +361,9 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     settle_tol, restore_tol = fp[F_SETTLE_TOL], fp[F_RESTORE_TOL]
     window, dl_distance, dl_progress = ip[I_DEADLOCK_WINDOW], fp[F_DEADLOCK_DISTANCE], fp[F_DEADLOCK_PROGRESS]
     dl_distance2 = dl_distance * dl_distance
+    if plain and ((not oracle and draws_sensing) or not ideal or unicycle or law == LAW_APF):
+        raise ValueError("run_episodes: gen is None only for a run without draws, with ideal links, the single "
+                         "integrator and a law other than apf")
     hit_r2 = np.empty(M)
     for m in range(M):
         hit_r2[m] = obstacle_radius[m] * obstacle_radius[m]
@@ -503,7 +513,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
             sampling = to_sample == 0
             to_sample = sample_every - 1 if sampling else to_sample - 1
             if not oracle and sampling:
-                if not draws_sensing:
+                if plain or not draws_sensing:
                     for i in range(N):
                         for m in range(M):
                             if _sqrt_le(od2[i, m], R, R2):
@@ -551,7 +561,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                 xi[i, 0] = p[i, 0] - offsets[i, 0]
                 xi[i, 1] = p[i, 1] - offsets[i, 1]
             lost_now = sent_now = loss_now = 0
-            if not ideal:
+            if not (plain or ideal):
                 if span == 1:
                     slot = -1
                 else:
@@ -621,7 +631,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                     sx = sy = 0.0
                     short = hi - lo - 1 < 8
                     for e in range(lo, hi):
-                        if ideal:
+                        if plain or ideal:
                             j = arcs[e, 1]
                             a = 1.0 if up[e] else 0.0
                             tx = (xi[j, 0] - xi[i, 0]) * a
@@ -671,7 +681,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                         if known and law == LAW_SIGN:
                             px, py = sign_push(cx - pix, cy - piy, nx - vx, ny - vy,
                                                eta, prot_r, q_clip, approach_gate, avoiding, axis_factor)
-                        elif known:
+                        elif known and not plain:     # apf
                             Xx = pix - cx
                             Xy = piy - cy
                             rho = math.hypot(Xx, Xy)
@@ -692,7 +702,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                         else:
                             ux += px
                             uy += py
-                    if law == LAW_APF:
+                    if not plain and law == LAW_APF:
                         nrm = math.hypot(ux, uy)
                         if nrm > apf_max:
                             sc = apf_max / nrm
@@ -713,7 +723,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
                 stopped = t >= stop_move[i]
                 dxv = 0.0 if stopped else nx + ux
                 dyv = 0.0 if stopped else ny + uy
-                if not unicycle:
+                if plain or not unicycle:
                     ax, ay = dxv, dyv
                 else:
                     c, s = math.cos(theta[i]), math.sin(theta[i])

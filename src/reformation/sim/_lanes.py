@@ -32,8 +32,8 @@ from reformation.sim._kernel import (
     _max, _min, _pairwise_sum, _root, _sqrt_gt, _sqrt_le, _sqrt_lt, _tracks, arc_index, numpy_sum, push_select,
 )
 
-# numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
-# numba cache: compiled with reformation.sim._kernel sha256 056f876d86c9b92c
+# numba cache: compiled with reformation.sim._jit sha256 250e672ade43ad10
+# numba cache: compiled with reformation.sim._kernel sha256 2ca0d39b5d8c64f3
 
 #: Episodes side by side. LLVM vectorises a loop of 64 (four AVX2 registers of 4 doubles per
 #: operation, 16 times); a loop of 8 it unrolls into scalar code instead.

@@ -34,8 +34,8 @@ from reformation.sim._kernel import _sqrt_le, _sqrt_lt, sign_push
 # numba's disk cache sees this file's text only: the lines below change with the sources of
 # _jit.py and _kernel.py (tests/test_kernel_cache.py), so that a change there recompiles this
 # module's kernels.
-# numba cache: compiled with reformation.sim._jit sha256 8cadf9432b687f05
-# numba cache: compiled with reformation.sim._kernel sha256 056f876d86c9b92c
+# numba cache: compiled with reformation.sim._jit sha256 250e672ade43ad10
+# numba cache: compiled with reformation.sim._kernel sha256 2ca0d39b5d8c64f3
 
 _INF = np.inf
 _FAR = -(1 << 40)          # the cell index of a coordinate no grid can reach

@@ -216,7 +216,6 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
               np.ascontiguousarray(state.positions, float), np.ascontiguousarray(headings, float))
     gens = getattr(rng, "generators", None)
     own = gens is not None and draws_random_numbers(model)        # each episode from its own stream
-    one = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0)   # never drawn from if not own
     from reformation.sim.rollout import references
 
     reference = np.ascontiguousarray(references(model, times), float)              # (T, N, 2)
@@ -235,6 +234,9 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
 
     W = _lanes.LANES
     covered = _lanes.covers(ip, fp[K.F_NOISE], fp[K.F_MISSED])
+    # the scalar kernel's generator: None where the lane kernel covers the run (it then compiles
+    # without the code of the features such a run lacks); never drawn from if not own
+    one = None if covered else rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0)
     if lanes and not covered:
         raise ValueError("lanes=True: the lane kernel covers ideal links, the single integrator, the sign laws or "
                          "none and no random draw during a run; this run is outside it")
