@@ -31,7 +31,7 @@ none (the paper's scenarios). A batch of 64 episodes or more goes to the lanes a
 groups of 64, the last one filled up with copies of episode 0 whose results are dropped (so
 that a batch compiles one kernel, not two); a smaller batch to the scalar kernel. The lanes
 give the scalar kernel's results to the bit (``tests/sim/test_lanes.py``), so the choice
-changes no number. The scalar kernel itself is compiled twice over at most: for the runs the
+changes no number. The scalar kernel itself has two compiled variants: for the runs the
 lanes cover it gets no generator, and numba compiles it without the code of the features
 those runs lack (a quarter less to compile); every other run compiles it whole.
 
