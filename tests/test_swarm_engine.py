@@ -36,20 +36,25 @@ def _same_tables(a, b):
             np.testing.assert_array_equal(x, y, err_msg=name)
 
 
-def _positions_agree(scenario, steps, tol=1e-12):
-    """The swarm engine's positions against the NumPy tree path's, step by step."""
+def _positions_agree(scenario, steps, tol=1e-12, metrics=True):
+    """The swarm engine's positions against the NumPy tree path's, step by step (``metrics``:
+    the swarm engine's step with its metrics fused in, or its plain step); returns the
+    largest difference and the number of steps at which some agent was pushed."""
     ref = with_overrides(scenario, TREE)
     model = build_model(ref, 1)
     state = initial_state(model)
-    run = SwarmEpisode(build_model(scenario, 1), state.positions[0])
+    run = SwarmEpisode(build_model(scenario, 1), state.positions[0], metrics=metrics)
     rng = np.random.default_rng(0)
-    worst = 0.0
+    worst, pushed = 0.0, 0
     for _ in range(steps):
         state, _ = step(state, model, rng)
         run.step()
+        pushed += bool(np.any(run.u_obs != 0.0))
+        if not metrics:                                   # the applied velocity, as the step reports it
+            assert np.array_equal(run.velocity, run.nominal + run.u_obs)
         worst = max(worst, float(np.abs(run.p - state.positions[0]).max()))
         assert worst <= tol, (run.k, worst)
-    return worst
+    return worst, pushed
 
 
 # --- whole runs ----------------------------------------------------------------------------------
@@ -119,6 +124,24 @@ def test_swarm_engine_equals_the_dense_reference_and_a_batch():
 def test_positions_within_1e_12_over_many_steps():
     s = lattice_swarm(120, 30, seed=6, duration=20.0, obstacle_speed=(0.5, 2.0))
     _positions_agree(s, 200)
+
+
+def test_the_step_without_metrics_moves_the_agents_as_the_tree_path():
+    """SwarmEpisode(metrics=False), the step the benchmarks time (its own Euler step instead of
+    the one fused into the metrics), moves every agent as the NumPy tree path does and reports
+    the velocity it applied, on a run where the obstacles push."""
+    s = lattice_swarm(120, 30, seed=6, duration=20.0, obstacle_speed=(0.5, 2.0))
+    _, pushed = _positions_agree(s, 60, metrics=False)
+    assert pushed > 0                                                       # the pushes are in the step
+
+
+def test_arc_changes_by_hand():
+    """(arcs down, arcs that differ from prev_up), counted by hand; with every arc changed at
+    once (a link of two arcs that breaks)."""
+    up = np.array([True, False, True, False])
+    assert K.arc_changes(up, np.array([True, True, False, False])) == (2, 2)
+    assert K.arc_changes(np.array([False, False]), np.array([True, True])) == (2, 2)
+    assert K.arc_changes(np.array([True, True]), np.array([True, True])) == (0, 0)
 
 
 def test_exactly_at_comm_range_and_detection_radius():
