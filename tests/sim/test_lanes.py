@@ -354,3 +354,24 @@ def test_the_plain_variant_refuses_a_run_outside_it(override):
         mp.setattr(_lanes, "covers", lambda *args: True)
         with pytest.raises(ValueError, match="gen is None only for a run without draws"):
             simulate_compiled(model, state, np.random.default_rng(0), threads=1, lanes=False)
+
+
+def test_an_agent_exactly_at_the_protection_radius_counts_in_every_lane():
+    """A stopped agent 0.8 m from a static obstacle, the law's protection radius: its squared
+    distance is the radius' square to the bit and its root the radius, so it is in protection
+    at every step taken, time_in_protection = steps dt in every lane. The lanes' pre-filter
+    (some lane within the radius' square and rounding) must let that lane through."""
+    s = with_overrides(rf.load_scenario("paper-linear"), {
+        "simulation.duration": 5.0,
+        "failures": [{"agent": 1, "mode": "stop_moving", "time": 0.0}],
+        "obstacles": [{"motion": "static", "position": [1.8, -2.0], "collision_radius": 0.2}]})
+    start = np.asarray(s.agents.positions, float)
+    prot = s.avoidance.instance.protection_radius
+    d2 = (1.8 - start[0, 0]) ** 2 + (-2.0 - start[0, 1]) ** 2
+    assert prot == 0.8 and d2 == prot * prot and math.sqrt(d2) == prot        # at the boundary, to the bit
+    table, _ = run(s, np.repeat(start[None], W, axis=0), lanes=True)
+    model = build_model(s, 1)
+    expected = s.simulation.steps * model.dt
+    np.testing.assert_array_equal(table.arrays["time_in_protection"][:, 0], np.full(W, expected))
+    scalar, _ = run(s, np.repeat(start[None], 2, axis=0), lanes=False)
+    np.testing.assert_array_equal(scalar.arrays["time_in_protection"][:, 0], np.full(2, expected))
