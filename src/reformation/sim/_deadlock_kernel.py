@@ -13,7 +13,7 @@ from reformation.sim._kernel import deadlock_step
 # _jit.py and _kernel.py (tests/test_kernel_cache.py), so that a change there recompiles this
 # module's kernels.
 # numba cache: compiled with reformation.sim._jit sha256 250e672ade43ad10
-# numba cache: compiled with reformation.sim._kernel sha256 2ca0d39b5d8c64f3
+# numba cache: compiled with reformation.sim._kernel sha256 a99bc102e185b3d7
 
 
 @njit(cache=True, nogil=True, error_model='numpy')

@@ -330,7 +330,7 @@ def run_episodes(b0, b1, gen, ip, fp, arcs, link_of_arc, offsets, stop_move, sto
     (:func:`reformation.sim._lanes.covers`): no draw, ideal links, the single integrator and a
     law other than ``apf``. numba then compiles this function without the code of the others
     (its branches on ``plain`` are pruned before typing: :mod:`reformation.sim._jit`), about a
-    third less to compile; given anything else, it raises."""
+    quarter less to compile; given anything else, it raises."""
     keep = traj.shape[0] > 0
     plain = gen is None
     N, M, E, L = ip[I_N], ip[I_M], ip[I_E], ip[I_L]

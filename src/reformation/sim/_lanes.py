@@ -33,7 +33,7 @@ from reformation.sim._kernel import (
 )
 
 # numba cache: compiled with reformation.sim._jit sha256 250e672ade43ad10
-# numba cache: compiled with reformation.sim._kernel sha256 2ca0d39b5d8c64f3
+# numba cache: compiled with reformation.sim._kernel sha256 a99bc102e185b3d7
 
 #: Episodes side by side. LLVM vectorises a loop of 64 (four AVX2 registers of 4 doubles per
 #: operation, 16 times); a loop of 8 it unrolls into scalar code instead.
