@@ -104,7 +104,10 @@ def run(batch: int = 10_000) -> str:
     numpy = load_scenario("paper-linear", {"simulation.backend": "numpy"})
     steps, n = compiled.simulation.steps, compiled.agents.count
     (compile_s, cached_s), (compile_lanes, cached_lanes) = cold_start()
-    simulate_episodes(compiled, 2, randomization=RAND)                    # load the kernel in this process
+    # load both kernels in this process (compiling them here if the cache is stale), so that no
+    # timed row includes a compile: 2 episodes run in the scalar kernel, 64 in the lanes
+    simulate_episodes(compiled, 2, randomization=RAND)
+    simulate_episodes(compiled, 64, randomization=RAND)
     rows = []
     agent_steps = batch * (steps + 1) * n
     t_numpy = _timed(lambda: simulate_episodes(numpy, batch, randomization=RAND))
