@@ -238,7 +238,7 @@ def simulate_compiled(model: Model, state: SimState, rng, *, threads: int | None
     covered = _lanes.covers(ip, fp[K.F_NOISE], fp[K.F_MISSED])
     # the scalar kernel's generator: None where the lane kernel covers the run (it then compiles
     # without the code of the features such a run lacks); never drawn from if not own
-    one = None if covered else rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0)
+    one = None if covered else (rng if isinstance(rng, np.random.Generator) else np.random.default_rng(0))
     if lanes and not covered:
         raise ValueError("lanes=True: the lane kernel covers ideal links, the single integrator, the sign laws or "
                          "none and no random draw during a run; this run is outside it")
