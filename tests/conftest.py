@@ -1,11 +1,13 @@
 """Shared test setup: the tests folder on sys.path (for ``degenerate``), a seeded RNG,
 and a Hypothesis profile without per-example deadlines (2-core CI machines are slow to
 warm up numpy; a deadline failure there says nothing about the code); ``HYPOTHESIS_PROFILE=mutation``
-skips shrinking (mutation runs only need to know that a test fails)."""
+skips shrinking (mutation runs only need to know that a test fails); SIGINT's default handler
+restored where the suite was started with SIGINT ignored."""
 
 from __future__ import annotations
 
 import os
+import signal
 import sys
 
 import numpy as np
@@ -20,6 +22,14 @@ settings.register_profile("reformation", deadline=None)
 # for mutation runs: a failing example is reported as found, without shrinking it
 settings.register_profile("mutation", deadline=None, phases=[Phase.explicit, Phase.reuse, Phase.generate])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "reformation"))
+
+# A suite started in the background of a shell without job control (`pytest &` in a script)
+# has SIGINT ignored, and so would every command the interrupt tests start: Python installs
+# no KeyboardInterrupt handler where SIGINT is ignored at its start, so the Ctrl-C they send
+# would do nothing and the 1e5-second runs they interrupt would go on. A handler (unlike an
+# ignore) is reset to the default in a started program, as in a suite run in the foreground.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture

@@ -2,6 +2,7 @@
 at all (a staging folder moved into place), replacing only what reformation wrote; an
 interrupted command (SIGINT, SIGTERM) says one line, exits 130 and leaves nothing behind."""
 
+import contextlib
 import json
 import os
 import signal
@@ -174,14 +175,27 @@ def _interrupt(args, cwd, sig, *, wait_for):
     is computing then; at most 20 s), let it compute 0.3 s more, send ``sig``."""
     proc = subprocess.Popen([sys.executable, "-m", "reformation.cli", *args], cwd=cwd, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline and proc.poll() is None and not list(wait_for.rglob("*.partial-*")):
-        time.sleep(0.05)
-    time.sleep(0.3)
-    assert proc.poll() is None, proc.communicate()
-    proc.send_signal(sig)
-    out, err = proc.communicate(timeout=60)
+    with _killed_at_exit(proc):
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and proc.poll() is None and not list(wait_for.rglob("*.partial-*")):
+            time.sleep(0.05)
+        time.sleep(0.3)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
     return proc.returncode, out, err
+
+
+@contextlib.contextmanager
+def _killed_at_exit(proc):
+    """Kill ``proc`` if it still runs when the block ends (a failed assertion, a timeout): the
+    interrupted commands run for 1e5 simulated seconds and would go on after the test."""
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -230,12 +244,13 @@ def test_an_interrupt_between_two_runs_keeps_the_finished_one(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "reformation.cli", "run", "paper-linear", "long.toml",
                              "--no-figures", "--out", "S"], cwd=tmp_path, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and proc.poll() is None and not (tmp_path / "S" / "paper-linear").exists():
-        time.sleep(0.05)
-    time.sleep(0.3)
-    assert proc.poll() is None, proc.communicate()
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=60)
+    with _killed_at_exit(proc):
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None and not (tmp_path / "S" / "paper-linear").exists():
+            time.sleep(0.05)
+        time.sleep(0.3)
+        assert proc.poll() is None, proc.communicate()
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
     assert (proc.returncode, err) == (130, "reformation: interrupted\n")
     assert entries(tmp_path) == sorted(["long.toml", "S", "S/paper-linear"] + [f"S/paper-linear/{n}" for n in RUN_FILES])
