@@ -84,8 +84,8 @@ TESTS: dict[str, list[str]] = {
                     "tests/test_security.py", "tests/test_dynamics_runs.py::test_orca_in_the_loop_uses_the_state_velocity",
                     "tests/test_walls.py", "tests/sim/test_compiled.py"],
     # the numba kernels: each mutant is a fresh compile (seconds to a minute), so sample them (--max)
-    "sim/_kernel.py": ["tests/test_deadlock.py", "tests/sim/test_compiled.py", "tests/sim/test_lanes.py",
-                       "tests/test_swarm_engine.py"],
+    "sim/_kernel.py": ["tests/sim/test_push_kernel.py", "tests/test_deadlock.py", "tests/sim/test_compiled.py",
+                       "tests/sim/test_lanes.py", "tests/test_swarm_engine.py"],
     "sim/_lanes.py": ["tests/sim/test_lanes.py"],
     "sim/_swarm_kernel.py": ["tests/test_swarm_engine.py"],
     "avoidance/_orca_kernel.py": ["tests/test_orca_kernel.py"],

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import reformation as rf
@@ -262,6 +262,11 @@ def test_backend_is_validated():
 
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.floats(0, 1e3), min_size=1, max_size=129))
+# long runs of distinct values whose sums round (Hypothesis draws mostly short lists, often of
+# repeated values, where a term read from the wrong place or added in another order can give
+# the same sum): the unrolled loop from 16 terms on, and every leftover count after it
+@example([1.0 / (i + 1) for i in range(129)])
+@example([0.1 * (i + 1) for i in range(23)])
 def test_numpy_sum_is_numpys_own_order(values):
     a = np.asarray(values[:128])
     assert K.numpy_sum(a) == np.add.reduce(a)
@@ -306,5 +311,22 @@ def test_tie_breaks_agree(law):
     assert ref.arrays["avoidance_active_steps"][0, 0] > 0                # agent 1 was pushed
     first = np.flatnonzero(np.abs(ref_traj[0, 1:, 0] - ref_traj[0, :-1, 0]).sum(axis=1) > 0)[0]
     assert ref_traj[0, first + 1, 0, 1] < 1.2                          # the tie sent it to -y (L_y = -1)
+    assert np.abs(traj - ref_traj).max() <= POSITION_TOL
+    assert_tables_agree(got, ref)
+
+
+def test_an_agent_on_an_obstacles_centre_gets_no_apf_direction():
+    """APF's direction ``e = X / rho`` has no value at ``rho = 0``; both engines take it as 0
+    there (``reformation.avoidance.apf``), so an agent that starts exactly on a static
+    obstacle's centre is not pushed at that step, and no NaN enters the run."""
+    s = rf.load_scenario("paper-linear")
+    s = with_overrides(s, {
+        "avoidance.law": "apf", "sensing.mode": "oracle", "simulation.duration": 3.0,
+        "obstacles": [{"motion": "static", "position": list(s.agents.positions[0]), "collision_radius": 0.2}]})
+    positions = np.asarray(s.agents.positions, float)[None]
+    ref, ref_traj = numpy_run(s, positions, fresh(0, 1))
+    got, traj = compiled_run(s, positions, fresh(0, 1))
+    assert np.isfinite(ref_traj).all() and np.isfinite(traj).all()
+    assert ref.arrays["avoidance_active_steps"][0, 0] > 0                # agent 1 was pushed, after step 0
     assert np.abs(traj - ref_traj).max() <= POSITION_TOL
     assert_tables_agree(got, ref)
