@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import signal
 import sys
+import threading
 
 import numpy as np
 import pytest
@@ -28,7 +29,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "reformation"))
 # no KeyboardInterrupt handler where SIGINT is ignored at its start, so the Ctrl-C they send
 # would do nothing and the 1e5-second runs they interrupt would go on. A handler (unlike an
 # ignore) is reset to the default in a started program, as in a suite run in the foreground.
-if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN and threading.current_thread() is threading.main_thread():
     signal.signal(signal.SIGINT, signal.default_int_handler)
 
 

@@ -51,7 +51,7 @@ def test_offsets_map_to_the_lines_of_the_object_files_line_table(tmp_path):
     obj = tmp_path / "two.o"
     subprocess.run(["gcc", "-g", "-O0", "-c", str(c), "-o", str(obj)], check=True)
     syms = tool._symbols(obj)
-    assert set(syms) >= {"first", "second"} and syms["first"] < syms["second"]
+    assert set(syms) >= {"first", "second"} and syms["first"][0] + syms["first"][1] <= syms["second"][0]
     assert tool._code_section(obj) == ".text"
-    lines = tool._lines(obj, collections.Counter({syms["first"]: 3, syms["second"]: 5}))
+    lines = tool._lines(obj, collections.Counter({syms["first"][0]: 3, syms["second"][0]: 5}))
     assert {loc.rsplit("/", 1)[-1]: n for loc, n in lines.items()} == {"two.c:1": 3, "two.c:5": 5}

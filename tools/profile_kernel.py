@@ -72,12 +72,12 @@ print(f"{{runs}} runs of {{batch}} episodes, {{(time.perf_counter() - t0) / runs
 '''
 
 
-def _symbols(obj: Path) -> dict[str, int]:
-    """The code symbols of the object file and their offsets in its code section."""
-    listing = subprocess.run(["nm", "--defined-only", str(obj)], capture_output=True, text=True,
+def _symbols(obj: Path) -> dict[str, tuple[int, int]]:
+    """The code symbols of the object file: their offset in its code section and their size."""
+    listing = subprocess.run(["nm", "-S", "--defined-only", str(obj)], capture_output=True, text=True,
                              check=True).stdout
-    return {p[2]: int(p[0], 16) for p in (line.split() for line in listing.splitlines())
-            if len(p) == 3 and p[1] in "tTW"}
+    return {p[3]: (int(p[0], 16), int(p[1], 16)) for p in (line.split() for line in listing.splitlines())
+            if len(p) == 4 and p[2] in "tTW"}
 
 
 def _code_section(obj: Path) -> str:
@@ -134,8 +134,8 @@ def main(argv=None) -> int:
         address, symbol = (w / "kernel.txt").read_text().split()
         obj = w / "kernel.o"
         syms = _symbols(obj)
-        base = int(address) - syms[symbol]                      # where the code section was loaded
-        end = max(syms.values()) + (1 << 16)
+        base = int(address) - syms[symbol][0]                   # where the code section was loaded
+        end = max(offset + size for offset, size in syms.values())
         ips = subprocess.run(["perf", "script", "-i", str(w / "perf.data"), "-F", "ip"], capture_output=True,
                              text=True, check=True).stdout.split()
         total = len(ips)
