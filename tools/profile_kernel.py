@@ -6,11 +6,10 @@ numba's JIT code has no symbols that ``perf`` can see (no perf map, no jitdump),
 numba's line tables on (``NUMBA_DEBUGINFO=1``, with the bounds checks and the longer variable
 lifetimes that numba's debug mode adds turned off again, so that the code is close to the one
 that ships; it still runs about a fifth slower, so the line table changes some of LLVM's
-choices), writes the kernel's object file and the
-address it was loaded at, and loops the kernel under ``perf record``. The samples inside
-the kernel are then mapped to ``file:line`` by ``addr2line`` on that object file and summed
-per line and per stage (a stage: the lines below one full-line comment of the kernel's
-source, up to the next).
+choices), writes the kernel's object file and the address it was loaded at, and loops the
+kernel under ``perf record``. The samples inside the kernel are then mapped to ``file:line``
+by ``addr2line`` on that object file and summed per line and per stage (a stage: the lines
+below one full-line comment of the kernel's source, up to the next).
 
     python tools/profile_kernel.py                    # the lane kernel, paper-linear, 15 s
     python tools/profile_kernel.py --kernel scalar --seconds 30 --top 40
@@ -38,7 +37,7 @@ KERNELS = {"lanes": ("reformation.sim._lanes", "run_lanes", 1024),
            "scalar": ("reformation.sim._kernel", "run_episodes", 256)}
 
 CHILD = r'''
-import os, subprocess, sys, time
+import os, sys, time
 from numba.core import cpu
 _finalize = cpu.CPUTargetOptions.finalize
 def finalize(self, flags, options):           # line tables, without debug mode's other changes
@@ -139,7 +138,8 @@ def main(argv=None) -> int:
         ips = subprocess.run(["perf", "script", "-i", str(w / "perf.data"), "-F", "ip"], capture_output=True,
                              text=True, check=True).stdout.split()
         total = len(ips)
-        counts = collections.Counter(int(ip, 16) - base for ip in ips if 0 <= int(ip, 16) - base < end)
+        offsets = (int(ip, 16) - base for ip in ips)
+        counts = collections.Counter(off for off in offsets if 0 <= off < end)
         if not counts:
             raise SystemExit("profile_kernel: no sample fell inside the kernel")
         lines = _lines(obj, counts)
