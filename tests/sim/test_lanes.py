@@ -31,9 +31,9 @@ from .test_compiled import POSITION_TOL, assert_tables_agree, build, fresh, nump
 W = _lanes.LANES
 
 
-def run(scenario, positions, *, lanes, threads=1):
+def run(scenario, positions, *, lanes, threads=1, obstacle_specs=None):
     B = positions.shape[0]
-    model = build_model(scenario, B)
+    model = build_model(scenario, B, obstacle_specs=obstacle_specs)
     state = initial_state(model, positions)
     traj = np.zeros((B, scenario.simulation.steps + 1, scenario.agents.count, 2))
     table = simulate_compiled(model, state, EpisodeStreams(fresh(1, B)), threads=threads, positions=traj, lanes=lanes)
@@ -145,6 +145,41 @@ def test_no_obstacle_and_several_obstacles():
         got, traj = run(s, positions, lanes=True)
         assert np.array_equal(traj, ref_traj)
         assert_identical(got, ref)
+
+
+def test_every_lane_follows_its_own_episodes_obstacles():
+    """Per-episode tracks (what ``simulate_episodes`` randomises): a static, a linear and a
+    circular obstacle whose origin, velocity, start time, centre and phase differ in every
+    episode, some linear ones starting exactly at a step (``t >= start`` decides that step's
+    velocity), over two groups of lanes; against the scalar kernel, episode by episode. The
+    lanes evaluate static and linear tracks lane by lane, the circular one through
+    ``_tracks`` per episode."""
+    s = with_overrides(rf.load_scenario("paper-linear"), {"simulation.duration": 20.0, "sensing.mode": "oracle"})
+    B = 2 * W + 3
+    rng = np.random.default_rng(21)
+    dt = s.simulation.dt
+    start = np.where(rng.random(B) < 0.5, rng.integers(0, 6, B) * dt, rng.uniform(0.0, 0.3, B))
+    specs = [
+        {"kind": "static", "origin": [2.0, 2.0] + rng.normal(0.0, 0.4, (B, 2))},
+        {"kind": "linear", "origin": [1.6, 1.5] + rng.normal(0.0, 0.1, (B, 2)),    # in agent 2's sensing range
+         "velocity": [-0.25, -0.3] + rng.normal(0.0, 0.05, (B, 2)), "start_time": start},
+        {"kind": "circular", "center": [3.0, 3.0] + rng.normal(0.0, 0.4, (B, 2)), "radius": 1.5, "omega": 0.3,
+         "phase": rng.uniform(0.0, 2 * np.pi, B)},
+    ]
+    s = with_overrides(s, {"obstacles": [
+        {"motion": "static", "position": [2.0, 2.0], "collision_radius": 0.3},
+        {"motion": "linear", "position": [4.0, 5.0], "velocity": [-0.25, -0.3], "collision_radius": 0.3},
+        {"motion": "circular", "center": [3.0, 3.0], "radius": 1.5, "angular_velocity": 0.3,
+         "collision_radius": 0.3}]})
+    positions, _ = starts(s, B, 6, 0.3)
+    ref, ref_traj = run(s, positions, lanes=False, obstacle_specs=specs)
+    got, traj = run(s, positions, lanes=True, obstacle_specs=specs)
+    assert np.array_equal(traj, ref_traj)
+    assert_identical(got, ref)
+    # the tracks differ from lane to lane where it counts: in what the agents saw and did
+    same, _ = run(s, positions, lanes=True)
+    assert not np.array_equal(got.rows["min_clearance"], same.rows["min_clearance"])
+    assert not np.array_equal(traj, run(s, positions, lanes=False)[1])
 
 
 def test_any_batch_on_any_number_of_threads_is_the_scalar_kernels():

@@ -25,11 +25,12 @@ from reformation.sim._kernel import (
     F_GAIN, F_HYST, F_METRIC_PROT, F_PROT, F_Q, F_R, F_RC, F_RESTORE_TOL, F_SETTLE_TOL, F_TRACKING, I_APPROACH_GATE,
     I_AVOIDING, I_AXIS_FACTOR, I_DEADLOCK_WINDOW, I_DWELL, I_DYNAMICS, I_E, I_FEEDFORWARD, I_IDEAL, I_L, I_LAW,
     I_LEADER, I_M, I_MEMORYLESS, I_N, I_ORACLE, I_SAMPLE_EVERY, I_STEPS, K_BREAKS, K_DOWN_END, K_TRANSIENT, LAW_APF,
-    LAW_SIGN, O_AGENT_COLLISIONS, O_ALL_UP_SINCE, O_ARCS_DOWN_END, O_COLLISION_STEPS, O_COLLISIONS, O_DEADLOCKED,
-    O_FINAL_ALL_UP, O_FINAL_EMAX, O_FIRST_BREAK, O_LOST, O_MAX_LINK_OUTAGE, O_MAX_LOSS, O_MAX_OUTAGE,
+    LAW_SIGN, LINEAR, O_AGENT_COLLISIONS, O_ALL_UP_SINCE, O_ARCS_DOWN_END, O_COLLISION_STEPS, O_COLLISIONS,
+    O_DEADLOCKED, O_FINAL_ALL_UP, O_FINAL_EMAX, O_FIRST_BREAK, O_LOST, O_MAX_LINK_OUTAGE, O_MAX_LOSS, O_MAX_OUTAGE,
     O_MIN_CLEARANCE, O_MIN_SEP, O_PEAK, O_PEAK_AFTER, O_SENT, O_SETTLE_TIME, O_SUM_MAX, O_SUM_RMS,
-    O_WITHIN_SINCE, A_AVOID_STEPS, A_EFFORT, A_MIN_CLEARANCE, A_PATH, A_PROTECTION_STEPS, TRACK_BLOCK, _HIGH, _LOW,
-    _max, _min, _pairwise_sum, _root, _sqrt_gt, _sqrt_le, _sqrt_lt, _tracks, arc_index, numpy_sum, push_select,
+    O_WITHIN_SINCE, A_AVOID_STEPS, A_EFFORT, A_MIN_CLEARANCE, A_PATH, A_PROTECTION_STEPS, STATIC, TRACK_BLOCK,
+    _HIGH, _LOW, _max, _min, _pairwise_sum, _root, _sqrt_gt, _sqrt_le, _sqrt_lt, _tracks, arc_index, numpy_sum,
+    push_select,
 )
 
 # numba cache: compiled with reformation.sim._jit sha256 250e672ade43ad10
@@ -162,6 +163,7 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
     ovy = np.empty((TRACK_BLOCK, _max(M, 1), W))
     block_pos = np.empty((TRACK_BLOCK, M, 2))
     block_vel = np.empty((TRACK_BLOCK, M, 2))
+    lane_track = np.empty((5, W))                       # one static or linear track by lane
     up = np.empty((E, W), np.bool_)
     prev_up = np.empty((E, W), np.bool_)
     streak = np.empty((E, W), np.int64)
@@ -297,13 +299,36 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
             kk = k % TRACK_BLOCK
             if kk == 0:
                 k1 = _min(k + TRACK_BLOCK, steps + 1)
-                for l in range(W):
-                    _tracks(b0 + l, k, k1, dt, kind, origin, tvel, center, radius, omega, phase, t0, speed,
-                            vertices, loop, seg, seg_len, cum, block_pos, block_vel)
-                    for h in range(k1 - k):
-                        for m in range(M):
-                            ox[h, m, l], oy[h, m, l] = block_pos[h, m, 0], block_pos[h, m, 1]
-                            ovx[h, m, l], ovy[h, m, l] = block_vel[h, m, 0], block_vel[h, m, 1]
+                curved = False                      # some track that _tracks evaluates lane by lane
+                for m in range(M):
+                    kd = kind[m]
+                    curved |= (kd != STATIC) & (kd != LINEAR)
+                    if (kd == STATIC) | (kd == LINEAR):
+                        for l in range(W):          # _tracks' static and linear rules, lane-major
+                            b = b0 + l
+                            lane_track[0, l], lane_track[1, l] = origin[b, m, 0], origin[b, m, 1]
+                            lane_track[2, l], lane_track[3, l] = tvel[b, m, 0], tvel[b, m, 1]
+                            lane_track[4, l] = t0[b, m]
+                        linear = kd == LINEAR
+                        for h in range(k1 - k):
+                            th = (k + h) * dt
+                            for l in range(W):
+                                wx, wy, start = lane_track[2, l], lane_track[3, l], lane_track[4, l]
+                                elapsed = _max(th - start, 0.0)
+                                moves = linear & (th >= start)
+                                ox[h, m, l] = lane_track[0, l] + wx * elapsed if linear else lane_track[0, l]
+                                oy[h, m, l] = lane_track[1, l] + wy * elapsed if linear else lane_track[1, l]
+                                ovx[h, m, l] = wx if moves else 0.0
+                                ovy[h, m, l] = wy if moves else 0.0
+                if curved:
+                    for l in range(W):
+                        _tracks(b0 + l, k, k1, dt, kind, origin, tvel, center, radius, omega, phase, t0, speed,
+                                vertices, loop, seg, seg_len, cum, block_pos, block_vel)
+                        for h in range(k1 - k):
+                            for m in range(M):
+                                if (kind[m] != STATIC) & (kind[m] != LINEAR):
+                                    ox[h, m, l], oy[h, m, l] = block_pos[h, m, 0], block_pos[h, m, 1]
+                                    ovx[h, m, l], ovy[h, m, l] = block_vel[h, m, 0], block_vel[h, m, 1]
             # --- squared distances: agent pairs, agents and obstacles
             q = 0
             for i in range(N):
