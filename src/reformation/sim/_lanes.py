@@ -156,7 +156,7 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
     od2 = np.empty((N * _max(M, 1), W))        # row i M + m: agent i, obstacle m
     flag = np.empty(W, np.bool_)
     flag2 = np.empty(W, np.bool_)
-    dd2 = np.empty((1, W))
+    dd2 = np.empty((2, W))                              # squared distances to the reference, to the stall's mark
     ox = np.empty((TRACK_BLOCK, _max(M, 1), W))    # the obstacles over this block of steps
     oy = np.empty((TRACK_BLOCK, _max(M, 1), W))
     ovx = np.empty((TRACK_BLOCK, _max(M, 1), W))
@@ -511,14 +511,17 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                         stalls[i] = False
                 else:
                     stalls[i] = True
+                    for l in range(W):
+                        mx, my = px[i, l] - dl_x[i, l], py[i, l] - dl_y[i, l]
+                        dd2[1, l] = mx * mx + my * my
+                    _row_gt(dd2, 1, dl_distance, dl_distance2, flag2)  # moved farther than dl_distance
                     for l in range(W):              # deadlock_step, its branches as selects
                         pix, piy = px[i, l], py[i, l]
                         d2 = dd2[0, l]
                         far = flag[l]
                         d = _root(d2)
-                        mx, my = pix - dl_x[i, l], piy - dl_y[i, l]
                         pk = dl_peak[i, l]
-                        reset = math.isnan(pk) | (d < pk - dl_progress) | (_root(mx * mx + my * my) > dl_distance)
+                        reset = math.isnan(pk) | (d < pk - dl_progress) | flag2[l]
                         grown = d if d > pk else pk
                         dl_peak[i, l] = (d if reset else grown) if far else np.nan
                         since = k if far & reset else dl_since[i, l]
