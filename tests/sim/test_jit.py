@@ -1,13 +1,14 @@
-"""The compiled engine's numba pipeline (reformation.sim._jit): numba's own, less four passes and
-two of its three branch prunings."""
+"""The compiled engine's numba pipeline (reformation.sim._jit): numba's own, less four passes, its
+SSA reconstruction and two of its three branch prunings."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from numba import njit
-from numba.core import typed_passes, untyped_passes
+from numba.core import errors, typed_passes, untyped_passes
 
-from reformation.sim._jit import ONCE, UNNEEDED, LeanPipeline
+from reformation.sim._jit import ONCE, SSA, UNNEEDED, LeanPipeline
 
 
 def _passes_run(dispatcher) -> list[str]:
@@ -15,13 +16,13 @@ def _passes_run(dispatcher) -> list[str]:
     return [key.split("_", 1)[1] for stage in times.values() for key in stage]
 
 
-def test_the_lean_pipeline_runs_numbas_passes_less_the_four_and_prunes_once():
-    """Every name in UNNEEDED and ONCE is a pass of this numba (a rename would leave it in,
-    silently slower), and a function compiled with LeanPipeline runs every pass of numba's
+def test_the_lean_pipeline_runs_numbas_passes_less_the_six_and_prunes_once():
+    """Every name in UNNEEDED, SSA and ONCE is a pass of this numba (a rename would leave it
+    in, silently slower), and a function compiled with LeanPipeline runs every pass of numba's
     default pipeline except those, branch pruning once where numba runs it three times, with
     the same result."""
-    classes = {getattr(untyped_passes, name, None) or getattr(typed_passes, name) for name in UNNEEDED}
-    assert len(classes) == 4
+    classes = {getattr(untyped_passes, name, None) or getattr(typed_passes, name) for name in UNNEEDED | SSA}
+    assert len(classes) == 6
     prune = getattr(untyped_passes, ONCE)
 
     def total(a):
@@ -39,6 +40,37 @@ def test_the_lean_pipeline_runs_numbas_passes_less_the_four_and_prunes_once():
     first = full_passes.index(prune._name)
     expected = [p for at, p in enumerate(full_passes) if p not in left_out and (p != prune._name or at == first)]
     assert lean_passes == expected
+
+
+def test_without_ssa_a_name_has_one_type():
+    """Without numba's SSA pass a name assigned an integer index in one loop and a float in
+    another does not compile (numba's own pipeline types each assignment apart), the reason
+    the kernels give every name one type; names of one type compile to the same numbers, the
+    counter's literal start included."""
+
+    def reused(a):
+        s = 0.0
+        for j in range(2):
+            i = j
+            s += a[i]
+        for j in range(2):
+            i = 0.5 * j
+            s += i
+        return s
+
+    def counted(a):
+        q = 0
+        s = 0.0
+        for x in a:
+            q += 1
+            s += x * q
+        return q, s
+
+    a = np.arange(4.0)
+    assert njit(reused)(a) == 1.5
+    with pytest.raises(errors.TypingError):
+        njit(pipeline_class=LeanPipeline)(reused)(a)
+    assert njit(pipeline_class=LeanPipeline)(counted)(a) == njit(counted)(a) == (4, 20.0)
 
 
 def test_the_lean_pipeline_prunes_a_branch_on_an_argument_that_is_none():

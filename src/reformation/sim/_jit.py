@@ -9,11 +9,22 @@ empty cache took 15.5-15.6 s instead of 17.8-19.5 s (one episode: the scalar ker
 (``docs/performance.md``). The kernels run as fast, and ``tests/sim`` holds them to the NumPy
 engine and to each other to the bit.
 
-The one pruning kept (numba's first, before inlining and SSA) is what lets the scalar kernel
-compile without the code a run does not use: its branches on ``gen is None`` are decided
-there (:func:`reformation.sim._kernel.run_episodes`). A pass this module does not find by name
-(another numba) is simply not removed; ``ReconstructSSA`` stays (without it numba types a name
-once for the whole function, and the kernels reuse names for an index and a weight).
+The one pruning kept (numba's first, before inlining) is what lets the scalar kernel compile
+without the code a run does not use: its branches on ``gen is None`` are decided there
+(:func:`reformation.sim._kernel.run_episodes`). A pass this module does not find by name
+(another numba) is simply not removed.
+
+numba's SSA reconstruction is left out too (``ReconstructSSA``, and the stripping of its phi
+nodes before lowering: :data:`SSA`), the largest of numba's own passes over the lane kernel
+(2.4 s of its compile, 0.7 s more for the phis). Without it numba gives a name one type across
+the blocks of a function (within a block it still types each assignment apart), so the kernels
+give every name one type: a name that is an index in one loop and a weight in another becomes
+a float in both, which does not compile where it indexes (``tests/sim/test_jit.py``). Compiled
+both ways, the kernels' type maps differ only where SSA typed a name's start as a literal
+(``q = 0`` before ``q += 1``): the same integers and booleans. LLVM builds its own
+SSA form from numba's stack slots, so the machine code runs as fast; a fresh process's first
+100 episodes took 16.4-17.2 s instead of 21.6-22.0 s, one episode 9.4 s instead of 10.4 s
+(``docs/performance.md``).
 """
 
 from __future__ import annotations
@@ -27,18 +38,21 @@ from numba.core.compiler import CompilerBase, DefaultPassBuilder
 UNNEEDED = frozenset({"InlineClosureLikes", "RewriteSemanticConstants", "GenericRewrites", "NopythonRewrites"})
 #: Run once, where numba first runs it, not three times.
 ONCE = "DeadBranchPrune"
+#: numba's SSA form and its undoing before lowering, left out (the kernels give a name one type).
+SSA = frozenset({"ReconstructSSA", "PreLowerStripPhis"})
 
 
 class LeanPipeline(CompilerBase):
-    """numba's nopython pipeline less the passes in :data:`UNNEEDED` and the repeats of
-    :data:`ONCE` (``@njit(..., pipeline_class=LeanPipeline)``; cached on disk as any other)."""
+    """numba's nopython pipeline less the passes in :data:`UNNEEDED` and :data:`SSA` and the
+    repeats of :data:`ONCE` (``@njit(..., pipeline_class=LeanPipeline)``; cached on disk as any
+    other)."""
 
     def define_pipelines(self):
         pm = DefaultPassBuilder.define_nopython_pipeline(self.state)
         kept, seen = [], set()
         for p, what in pm.passes:
             name = p.__name__
-            if name in UNNEEDED or (name == ONCE and name in seen):
+            if name in UNNEEDED or name in SSA or (name == ONCE and name in seen):
                 continue
             seen.add(name)
             kept.append((p, what))

@@ -33,8 +33,8 @@ from reformation.sim._kernel import (
     push_select,
 )
 
-# numba cache: compiled with reformation.sim._jit sha256 250e672ade43ad10
-# numba cache: compiled with reformation.sim._kernel sha256 a99bc102e185b3d7
+# numba cache: compiled with reformation.sim._jit sha256 353b87c725bd132d
+# numba cache: compiled with reformation.sim._kernel sha256 6350a77a83c3aaf5
 
 #: Episodes side by side. LLVM vectorises a loop of 64 (four AVX2 registers of 4 doubles per
 #: operation, 16 times); a loop of 8 it unrolls into scalar code instead.
@@ -235,10 +235,10 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
             for l in range(W):
                 px[i, l], py[i, l] = pos0[b0 + l, i, 0], pos0[b0 + l, i, 1]
         for e in range(E):
-            a, c = arcs[e, 0], arcs[e, 1]
+            receiver, sender = arcs[e, 0], arcs[e, 1]
             for l in range(W):
-                dx = px[a, l] - px[c, l]
-                dy = py[a, l] - py[c, l]
+                dx = px[receiver, l] - px[sender, l]
+                dy = py[receiver, l] - py[sender, l]
                 up[e, l] = _sqrt_le(dx * dx + dy * dy, Rc, Rc2)
                 streak[e, l] = 0
         for i in range(N):
