@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, example, given, settings
@@ -275,6 +276,37 @@ def test_numpy_sum_is_numpys_own_order(values):
     # a run inside a longer array (eq. (2)'s terms of one receiver): nothing before or after it counts
     padded = np.concatenate([[1e300, -3e299], a, [7e299]])
     assert K._pairwise_sum(padded, 2, a.size) == np.add.reduce(a)
+
+
+@numba.njit
+def _kernel_max_min(a, b):
+    return K._max(a, b), K._min(a, b)
+
+
+@numba.njit
+def _numba_max_min(a, b):
+    return max(a, b), min(a, b)
+
+
+numbers = st.one_of(st.floats(allow_nan=True), st.sampled_from([0.0, -0.0, math.inf, -math.inf, math.nan]),
+                    st.integers(-2**62, 2**62))
+
+
+@settings(max_examples=300, deadline=None)
+@given(a=numbers, b=numbers)
+@example(a=0.0, b=-0.0)
+@example(a=-0.0, b=0.0)
+@example(a=math.nan, b=1.0)
+@example(a=1.0, b=math.nan)
+@example(a=3, b=2.5)
+def test_the_kernels_max_and_min_are_numbas_max_and_min(a, b):
+    """``_max`` and ``_min`` (one LLVM comparison and a select) give numba's ``max`` and ``min``
+    to the bit: the first argument where the comparison is false (a NaN, equal zeros of two
+    signs), a float where one argument is."""
+    got, expected = _kernel_max_min(a, b), _numba_max_min(a, b)
+    for x, y in zip(got, expected):
+        assert type(x) is type(y)
+        assert np.asarray(x).tobytes() == np.asarray(y).tobytes()
 
 
 @settings(max_examples=300, deadline=None)

@@ -205,16 +205,16 @@ def test_a_lane_within_rounding_of_the_boundary_is_decided_by_its_root():
     out = np.empty(W, np.bool_)
     a = np.full((2, W), 100.0)
     a[0, 5], a[0, 6], a[0, 7], a[0, 8] = past_one, 1.0, np.nan, 0.25
-    _lanes._row_le(a, 0, 1.0, 1.0, out)
+    _lanes._row_within(a, 0, 1.0, 1.0, _lanes.LE, out)
     assert out[5] and out[6] and not out[7] and out[8] and out.sum() == 3
     a[0, 5], a[0, 6] = 0.64, 0.6
     r, r2 = 0.8, 0.8 * 0.8
-    _lanes._row_lt(a, 0, r, r2, out)
+    _lanes._row_within(a, 0, r, r2, _lanes.LT, out)
     assert not out[5] and out[6] and not out[7] and out[8] and out.sum() == 2
     assert _lanes._row_gt(a, 0, r, r2, out)
     assert not out[5] and not out[6] and not out[7] and not out[8] and out.sum() == W - 4
     assert not _lanes._row_gt(np.full((1, W), 0.25), 0, r, r2, out) and not out.any()
-    _lanes._row_le(a, 1, r, r2, out)                      # no lane near the boundary: the squares decide
+    _lanes._row_within(a, 1, r, r2, _lanes.LE, out)                      # no lane near the boundary: the squares decide
     assert not out.any()
 
 
@@ -238,9 +238,9 @@ def test_the_lane_comparisons_are_the_comparisons_of_the_root(values, r):
             d2.append(np.nan if kind == "nan" else v)
     a = np.asarray([d2])
     out = np.empty(W, np.bool_)
-    _lanes._row_le(a, 0, r, r2, out)
+    _lanes._row_within(a, 0, r, r2, _lanes.LE, out)
     assert out.tolist() == [math.sqrt(x) <= r if not math.isnan(x) else False for x in d2]
-    _lanes._row_lt(a, 0, r, r2, out)
+    _lanes._row_within(a, 0, r, r2, _lanes.LT, out)
     assert out.tolist() == [math.sqrt(x) < r if not math.isnan(x) else False for x in d2]
     some = _lanes._row_gt(a, 0, r, r2, out)
     expect = [math.sqrt(x) > r if not math.isnan(x) else False for x in d2]

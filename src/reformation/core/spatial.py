@@ -17,12 +17,15 @@ flat index ``(episode * Na + i) * Nb + j`` they are sorted by.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from reformation.core.geometry import norm2
 from reformation.core.sizes import use_tree
+
+if TYPE_CHECKING:
+    from scipy.spatial import cKDTree
 
 __all__ = ["Pairs", "pairs_within", "pairs_within_dense", "self_pairs_within", "self_pairs_within_dense",
            "nearest_distance", "nearest_distance_dense", "use_tree"]
@@ -65,9 +68,17 @@ def _flatten(lists) -> tuple[np.ndarray, np.ndarray]:
     return np.repeat(np.arange(len(lists)), counts), members
 
 
+def _kdtree(points: np.ndarray, **options) -> cKDTree:
+    """``scipy.spatial.cKDTree(points, **options)``, scipy.spatial imported on first use: it is
+    a third of ``import reformation`` (0.25 s of 0.62 s), which every fresh process pays."""
+    from scipy.spatial import cKDTree
+
+    return cKDTree(points, **options)
+
+
 def _tree(points: np.ndarray) -> cKDTree:
     """A tree for one query: unbalanced and uncompacted builds twice as fast (measured)."""
-    return cKDTree(points, balanced_tree=False, compact_nodes=False, leafsize=32)
+    return _kdtree(points, balanced_tree=False, compact_nodes=False, leafsize=32)
 
 
 def _per_episode(B: int, pairs_of) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -152,7 +163,7 @@ def nearest_distance(a: np.ndarray, b: np.ndarray, *, mode: str = "auto") -> np.
         return nearest_distance_dense(a, b)
     out = np.empty((B, na))
     for e in range(B):
-        _, j = cKDTree(b[e]).query(a[e], k=1)
+        _, j = _kdtree(b[e]).query(a[e], k=1)
         out[e] = norm2(b[e, j] - a[e])
     return out
 
@@ -207,7 +218,7 @@ class NearestList:
 
     def _build(self, a, b, contact_radius, k: int = 8):
         def pairs_of(e):
-            tree = cKDTree(b[e])
+            tree = _kdtree(b[e])
             # the k nearest of each point cover its candidates unless the k-th is within too
             kk = min(k, b.shape[1])
             dist, idx = tree.query(a[e], k=kk)

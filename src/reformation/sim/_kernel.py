@@ -70,17 +70,33 @@ def _root(typingctx, x):
     return sig, codegen
 
 
-@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
-def _max(a, b):
-    """``max(a, b)`` as numba computes it (``b if b > a else a``), which numba lowers through a
-    call that LLVM does not inline before it vectorises."""
-    return b if b > a else a
+def _select_compared(op):
+    """An intrinsic ``(a, b) -> b if b op a else a`` over two numbers (both cast to their
+    unified type first, as numba's conditional expression does), one LLVM comparison and a
+    select: inlined without numba's inlining pass, which costs a few hundredths of a second of
+    compile at each of the lane kernel's 31 calls."""
+
+    def compared(typingctx, a, b):
+        ty = typingctx.unify_types(types.unliteral(a), types.unliteral(b))
+        if not isinstance(ty, (types.Integer, types.Float)):
+            return None
+
+        def codegen(context, builder, signature, args):
+            x = context.cast(builder, args[0], signature.args[0], ty)
+            y = context.cast(builder, args[1], signature.args[1], ty)
+            take = builder.fcmp_ordered(op, y, x) if isinstance(ty, types.Float) else builder.icmp_signed(op, y, x)
+            return builder.select(take, y, x)
+
+        return ty(a, b), codegen
+
+    return compared
 
 
-@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
-def _min(a, b):
-    """``min(a, b)`` as numba computes it (``b if b < a else a``)."""
-    return b if b < a else a
+#: ``max(a, b)`` as numba computes it (``b if b > a else a``), which numba lowers through a call
+#: that LLVM does not inline before it vectorises.
+_max = intrinsic(_select_compared(">"))
+#: ``min(a, b)`` as numba computes it (``b if b < a else a``).
+_min = intrinsic(_select_compared("<"))
 
 
 @njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
@@ -145,7 +161,7 @@ def _pairwise_sum(a, lo, n):
     raise ValueError("pairwise sums of more than 128 terms are not compiled")
 
 
-@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def numpy_sum(a):
     """``a.sum()`` of a 1-D float array (at most 128 terms) as NumPy's add.reduce computes it:
     its pairwise summation from ``0.0``. (``np.int64(0)``, not ``0``: numba would compile
@@ -272,7 +288,7 @@ def deadlock_step(k, x, y, rx, ry, distance, distance2, progress, window, peak, 
     return peak, since, px, py, k - since >= window
 
 
-@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
+@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
 def arc_index(arcs, N):
     """For arcs ``(receiver, sender)`` sorted by receiver: the agent pair of each arc (its
     index among the pairs ``i < j`` in order, where the squared distances are kept) and the

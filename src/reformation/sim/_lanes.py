@@ -34,7 +34,7 @@ from reformation.sim._kernel import (
 )
 
 # numba cache: compiled with reformation.sim._jit sha256 353b87c725bd132d
-# numba cache: compiled with reformation.sim._kernel sha256 6350a77a83c3aaf5
+# numba cache: compiled with reformation.sim._kernel sha256 26ad50263702c6e2
 
 #: Episodes side by side. LLVM vectorises a loop of 64 (four AVX2 registers of 4 doubles per
 #: operation, 16 times); a loop of 8 it unrolls into scalar code instead.
@@ -65,16 +65,9 @@ def _row_within(a, row, r, r2, strict, out):
             out[l] = _sqrt_lt(a[row, l], r, r2) if strict else _sqrt_le(a[row, l], r, r2)
 
 
-@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
-def _row_le(a, row, r, r2, out):
-    """``out[l] = sqrt(a[row, l]) <= r`` for every lane (:func:`_row_within`)."""
-    _row_within(a, row, r, r2, False, out)
-
-
-@njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline, inline='always')
-def _row_lt(a, row, r, r2, out):
-    """``out[l] = sqrt(a[row, l]) < r`` for every lane (:func:`_row_within`)."""
-    _row_within(a, row, r, r2, True, out)
+#: ``strict`` of :func:`_row_within`: ``<=`` and ``<``, NumPy booleans rather than literals, so
+#: that numba compiles one ``_row_within`` for both
+LE, LT = np.bool_(False), np.bool_(True)
 
 
 @njit(cache=True, nogil=True, error_model='numpy', pipeline_class=LeanPipeline)
@@ -156,7 +149,8 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
     od2 = np.empty((N * _max(M, 1), W))        # row i M + m: agent i, obstacle m
     flag = np.empty(W, np.bool_)
     flag2 = np.empty(W, np.bool_)
-    dd2 = np.empty((2, W))                              # squared distances to the reference, to the stall's mark
+    dd2 = np.empty((1, W))                              # squared distances to the reference
+    mark2 = np.empty((1, W))                            # to the stall's mark (row 0 too: one compile of _row_gt)
     ox = np.empty((TRACK_BLOCK, _max(M, 1), W))    # the obstacles over this block of steps
     oy = np.empty((TRACK_BLOCK, _max(M, 1), W))
     ovx = np.empty((TRACK_BLOCK, _max(M, 1), W))
@@ -349,7 +343,7 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
             if memoryless:
                 for e in range(E):
                     qq = arc_pair[e]
-                    _row_le(pd2, qq, Rc, Rc2, flag)
+                    _row_within(pd2, qq, Rc, Rc2, LE, flag)
                     for l in range(W):
                         now = flag[l]
                         was = up[e, l]
@@ -359,8 +353,8 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
             else:
                 for e in range(E):
                     qq = arc_pair[e]
-                    _row_le(pd2, qq, Rc, Rc2, flag)
-                    _row_le(pd2, qq, hyst_r, hyst_r2, flag2)
+                    _row_within(pd2, qq, Rc, Rc2, LE, flag)
+                    _row_within(pd2, qq, hyst_r, hyst_r2, LE, flag2)
                     for l in range(W):
                         was = up[e, l]
                         restorable = flag2[l]
@@ -376,7 +370,7 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
             if not oracle and sampling:
                 for i in range(N):
                     for m in range(M):
-                        _row_le(od2, i * M + m, R, R2, flag)
+                        _row_within(od2, i * M + m, R, R2, LE, flag)
                         some = False
                         for l in range(W):
                             some |= flag[l]
@@ -462,7 +456,7 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                 if sign_law:
                     for m in range(M):
                         if oracle:
-                            _row_le(od2, i * M + m, R, R2, flag)
+                            _row_within(od2, i * M + m, R, R2, LE, flag)
                         else:
                             for l in range(W):
                                 flag[l] = s_count[i, m, l] >= 2
@@ -513,8 +507,8 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                     stalls[i] = True
                     for l in range(W):
                         mx, my = px[i, l] - dl_x[i, l], py[i, l] - dl_y[i, l]
-                        dd2[1, l] = mx * mx + my * my
-                    _row_gt(dd2, 1, dl_distance, dl_distance2, flag2)  # moved farther than dl_distance
+                        mark2[0, l] = mx * mx + my * my
+                    _row_gt(mark2, 0, dl_distance, dl_distance2, flag2)  # moved farther than dl_distance
                     for l in range(W):              # deadlock_step, its branches as selects
                         pix, piy = px[i, l], py[i, l]
                         d2 = dd2[0, l]
@@ -559,8 +553,8 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                             maybe |= (d2 <= hit_high2) | (d2 <= prot_high2) | in_hit[i, m, l]
                         if not maybe:               # none: no contact, no onset, no protection from m
                             continue
-                        _row_lt(od2, row, obstacle_radius[m], hit_r2[m], flag)
-                        _row_le(od2, row, metric_prot, metric_prot2, flag2)
+                        _row_within(od2, row, obstacle_radius[m], hit_r2[m], LT, flag)
+                        _row_within(od2, row, metric_prot, metric_prot2, LE, flag2)
                         for l in range(W):
                             hit = flag[l]
                             collisions[l] += 1 if hit & ~in_hit[i, m, l] else 0
@@ -582,7 +576,7 @@ def run_lanes(g0, g1, ip, fp, arcs, link_of_arc, offsets, stop_move, ref_pos, re
                     maybe |= (d2 <= agent_high2) | in_agent_hit[q, l]
                 if not maybe:
                     continue
-                _row_lt(pd2, q, agent_r, agent_r2, flag)
+                _row_within(pd2, q, agent_r, agent_r2, LT, flag)
                 for l in range(W):
                     hit = flag[l]
                     agent_collisions[l] += 1 if hit & ~in_agent_hit[q, l] else 0
