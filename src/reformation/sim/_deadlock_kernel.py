@@ -13,7 +13,7 @@ from reformation.sim._kernel import deadlock_step
 # _jit.py and _kernel.py (tests/test_kernel_cache.py), so that a change there recompiles this
 # module's kernels.
 # numba cache: compiled with reformation.sim._jit sha256 353b87c725bd132d
-# numba cache: compiled with reformation.sim._kernel sha256 26ad50263702c6e2
+# numba cache: compiled with reformation.sim._kernel sha256 a8dd6a48a2f50314
 
 
 @njit(cache=True, nogil=True, error_model='numpy')

@@ -184,7 +184,7 @@ def _tracks(b, k0, k1, dt, kind, origin, tvel, center, radius, omega, phase, t0,
                 pos[kk, m, 0], pos[kk, m, 1] = origin[b, m, 0], origin[b, m, 1]
                 vel[kk, m, 0], vel[kk, m, 1] = 0.0, 0.0
             elif kd == LINEAR:
-                elapsed = max(t - t0[b, m], 0.0)
+                elapsed = _max(t - t0[b, m], 0.0)
                 pos[kk, m, 0] = origin[b, m, 0] + tvel[b, m, 0] * elapsed
                 pos[kk, m, 1] = origin[b, m, 1] + tvel[b, m, 1] * elapsed
                 if t >= t0[b, m]:
@@ -206,18 +206,18 @@ def _tracks(b, k0, k1, dt, kind, origin, tvel, center, radius, omega, phase, t0,
                     vel[kk, m, 0], vel[kk, m, 1] = 0.0, 0.0
                     continue
                 total = cum[m, nseg]
-                s = speed[b, m] * max(t - t0[b, m], 0.0)
+                s = speed[b, m] * _max(t - t0[b, m], 0.0)
                 moving = (t >= t0[b, m]) and (speed[b, m] > 0)
                 if loop[m]:
                     s = (s % total) if total > 0 else 0.0
                 else:
-                    s = min(s, total)
+                    s = _min(s, total)
                 moving = moving and (loop[m] or s < total)
                 idx = 0
                 for w in range(nseg):
                     if s >= cum[m, w + 1]:
                         idx += 1
-                idx = min(idx, nseg - 1)
+                idx = _min(idx, nseg - 1)
                 length = seg_len[m, idx]
                 dx = seg[m, idx, 0] / length if length > 0 else 0.0
                 dy = seg[m, idx, 1] / length if length > 0 else 0.0
@@ -296,9 +296,11 @@ def arc_index(arcs, N):
     E = arcs.shape[0]
     arc_pair = np.empty(E, np.int64)
     for e in range(E):
-        i, j = min(arcs[e, 0], arcs[e, 1]), max(arcs[e, 0], arcs[e, 1])
+        i, j = _min(arcs[e, 0], arcs[e, 1]), _max(arcs[e, 0], arcs[e, 1])
         arc_pair[e] = i * N - i * (i + 1) // 2 + (j - i - 1)
-    first_arc = np.zeros(N + 1, np.int64)
+    first_arc = np.empty(N + 1, np.int64)       # not np.zeros: one numba function less to compile
+    for i in range(N + 1):
+        first_arc[i] = 0
     for e in range(E):
         first_arc[arcs[e, 0] + 1] += 1
     for i in range(N):

@@ -34,7 +34,7 @@ from reformation.sim._kernel import (
 )
 
 # numba cache: compiled with reformation.sim._jit sha256 353b87c725bd132d
-# numba cache: compiled with reformation.sim._kernel sha256 26ad50263702c6e2
+# numba cache: compiled with reformation.sim._kernel sha256 a8dd6a48a2f50314
 
 #: Episodes side by side. LLVM vectorises a loop of 64 (four AVX2 registers of 4 doubles per
 #: operation, 16 times); a loop of 8 it unrolls into scalar code instead.
