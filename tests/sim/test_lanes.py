@@ -177,9 +177,9 @@ def test_every_lane_follows_its_own_episodes_obstacles():
     assert np.array_equal(traj, ref_traj)
     assert_identical(got, ref)
     # the tracks differ from lane to lane where it counts: in what the agents saw and did
-    same, _ = run(s, positions, lanes=True)
+    same, same_traj = run(s, positions, lanes=True)
     assert not np.array_equal(got.rows["min_clearance"], same.rows["min_clearance"])
-    assert not np.array_equal(traj, run(s, positions, lanes=False)[1])
+    assert not np.array_equal(traj, same_traj)
 
 
 def test_any_batch_on_any_number_of_threads_is_the_scalar_kernels():

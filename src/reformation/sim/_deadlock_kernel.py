@@ -12,8 +12,8 @@ from reformation.sim._kernel import deadlock_step
 # numba's disk cache sees this file's text only: the lines below change with the sources of
 # _jit.py and _kernel.py (tests/test_kernel_cache.py), so that a change there recompiles this
 # module's kernels.
-# numba cache: compiled with reformation.sim._jit sha256 353b87c725bd132d
-# numba cache: compiled with reformation.sim._kernel sha256 a8dd6a48a2f50314
+# numba cache: compiled with reformation.sim._jit sha256 876f11098b4aaea4
+# numba cache: compiled with reformation.sim._kernel sha256 30f616363ab0b8fb
 
 
 @njit(cache=True, nogil=True, error_model='numpy')

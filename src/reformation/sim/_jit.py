@@ -23,8 +23,8 @@ a float in both, which does not compile where it indexes (``tests/sim/test_jit.p
 both ways, the kernels' type maps differ only where SSA typed a name's start as a literal
 (``q = 0`` before ``q += 1``): the same integers and booleans. LLVM builds its own
 SSA form from numba's stack slots, so the machine code runs as fast; a fresh process's first
-100 episodes took 16.4-17.2 s instead of 21.6-22.0 s, one episode 9.4 s instead of 10.4 s
-(``docs/performance.md``).
+100 episodes took 15.3 s and 15.4 s instead of 20.6 s and 19.4 s, its first episode 9.5 s and
+9.4 s instead of 11.1 s and 11.4 s, alternated (``docs/performance.md``).
 """
 
 from __future__ import annotations

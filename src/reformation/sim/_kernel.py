@@ -22,7 +22,7 @@ from reformation.sim._jit import LeanPipeline
 
 # numba's disk cache sees this file's text only: the line below changes with _jit.py's source
 # (tests/test_kernel_cache.py), so that a change there recompiles this module's kernels.
-# numba cache: compiled with reformation.sim._jit sha256 353b87c725bd132d
+# numba cache: compiled with reformation.sim._jit sha256 876f11098b4aaea4
 
 # --- packed parameters ------------------------------------------------------------------
 

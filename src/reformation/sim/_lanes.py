@@ -33,8 +33,8 @@ from reformation.sim._kernel import (
     push_select,
 )
 
-# numba cache: compiled with reformation.sim._jit sha256 353b87c725bd132d
-# numba cache: compiled with reformation.sim._kernel sha256 a8dd6a48a2f50314
+# numba cache: compiled with reformation.sim._jit sha256 876f11098b4aaea4
+# numba cache: compiled with reformation.sim._kernel sha256 30f616363ab0b8fb
 
 #: Episodes side by side. LLVM vectorises a loop of 64 (four AVX2 registers of 4 doubles per
 #: operation, 16 times); a loop of 8 it unrolls into scalar code instead.
